@@ -1,5 +1,35 @@
-"""Virtual Ray Caster core: a pure NumPy volume ray caster whose every ray can be inspected."""
+"""Virtual Ray Caster core: a pure NumPy volume ray caster whose every ray can be inspected.
+
+>>> import raycast_core as rc
+>>> vol = rc.Volume(np.full((4, 4, 4), 255, np.uint8))
+>>> tf = rc.TransferFunction([(0.0, (0, 0, 0, 0)), (1.0, (1, 1, 1, 0.5))])
+>>> ray = rc.cast_ray(vol, tf, (0, 0, 5), (0, 0, -1),
+...                   rc.Settings(sample_distance=1.0, opacity_correction=False))
+>>> len(ray), ray.composited_opacities.tolist()
+(2, [0.5, 0.75])
+"""
+import numpy as np  # noqa: F401  (used by the doctest above)
+
+from .camera import Camera
+from .compositing import FORMULAS, LEGEND, Composite, composite
+from .record import RayRecord, cast_pixel, cast_ray, cast_rays, formulas
+from .render import RenderCancelled, render, render_rays
+from .sampling import intersect_box, intersect_volume, sample, segment_samples
+from .settings import METHODS, Settings
+from .transfer import Histogram, TransferFunction, correct_opacity, histogram
 from .volume import Volume
 
-__all__ = ["Volume"]
+try:  # written alongside; optional until present
+    from . import datasets
+    from .io import load_volume, save_volume
+except ImportError:  # pragma: no cover
+    pass
+
+__all__ = [
+    "Camera", "Composite", "FORMULAS", "Histogram", "LEGEND", "METHODS", "RayRecord",
+    "RenderCancelled", "Settings", "TransferFunction", "Volume", "cast_pixel", "cast_ray",
+    "cast_rays", "composite", "correct_opacity", "datasets", "formulas", "histogram",
+    "intersect_box", "intersect_volume", "load_volume", "render", "render_rays", "sample",
+    "save_volume", "segment_samples",
+]
 __version__ = "0.1.0"

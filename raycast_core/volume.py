@@ -41,8 +41,8 @@ class Volume:
     (4, 2, 2)
     >>> vol.half_extent.tolist()
     [1.0, 0.5, 0.5]
-    >>> vol.density_scale, vol.density_offset
-    (0.003921568859368563, 0.0)
+    >>> vol.value_range
+    (0.0, 255.0)
     """
 
     def __init__(self, data, spacing=(1.0, 1.0, 1.0), matrix=None, value_range=None, name=""):
@@ -69,9 +69,9 @@ class Volume:
         self.value_range = self._resolve_range(value_range)
         lo, hi = self.value_range
         span = hi - lo
-        # density = stored * scale + offset, in float32 per sample
-        self.density_scale = float(np.float32(1.0 / span)) if span > 0 else 0.0
-        self.density_offset = float(np.float32(-lo / span)) if span > 0 else 0.0
+        # density = (stored - low) / span, in float32 per sample; a constant grid maps to 0
+        self.density_low = lo
+        self.density_span = span if span > 0 else 1.0
         self._cache = {}
 
     def _resolve_range(self, value_range):
@@ -153,8 +153,9 @@ class Volume:
         >>> Volume(np.full((1, 1, 2), 51, np.uint8)).densities(np.array([0, 51, 255]))
         array([0. , 0.2, 1. ], dtype=float32)
         """
-        d = np.asarray(values).astype(np.float32) * np.float32(self.density_scale)
-        d += np.float32(self.density_offset)
+        d = np.asarray(values).astype(np.float32)
+        d -= np.float32(self.density_low)
+        d /= np.float32(self.density_span)
         return np.clip(d, 0.0, 1.0, out=d)
 
     def density_grid(self):

@@ -1,0 +1,140 @@
+"""A pinhole camera that casts one ray per pixel (or s x s per pixel)."""
+
+import math
+
+import numpy as np
+
+__all__ = ["Camera"]
+
+
+class Camera:
+    """A pinhole camera, Blender's convention: it looks along its local -Z, +Y up.
+
+    Parameters
+    ----------
+    position : array_like, shape (3,)
+    rotation : array_like, shape (3, 3)
+        Columns are the camera's x (right), y (up) and z (backward) axes in
+        world space, as ``matrix_world.to_3x3()`` gives them in Blender.
+    fov : float
+        Horizontal field of view in degrees, in (0, 180).
+    width, height : int
+        Resolution in pixels. Pixel (row, col) has row 0 at the top.
+
+    Examples
+    --------
+    >>> cam = Camera.look_at((0, -4, 0), (0, 0, 0), fov=90, width=2, height=2)
+    >>> o, d = cam.ray(0, 0)        # top-left pixel: left, up, forward
+    >>> np.round(d * math.sqrt(6), 6).tolist()
+    [-1.0, 2.0, 1.0]
+    """
+
+    def __init__(self, position, rotation, fov=45.0, width=64, height=64):
+        self.position = np.asarray(position, dtype=np.float64).reshape(3)
+        r = np.asarray(rotation, dtype=np.float64)
+        if r.shape != (3, 3) or not np.all(np.isfinite(r)):
+            raise ValueError(f"rotation must be a finite 3x3 matrix; got shape {r.shape}")
+        # normalise columns: Blender's matrix_world may carry scale
+        norms = np.linalg.norm(r, axis=0)
+        if np.any(norms < 1e-12):
+            raise ValueError("rotation has a zero column")
+        self.rotation = r / norms
+        if not np.all(np.isfinite(self.position)):
+            raise ValueError(f"camera position must be finite; got {self.position.tolist()}")
+        fov = float(fov)
+        if not (0.0 < fov < 180.0):
+            raise ValueError(f"fov must be in (0, 180) degrees; got {fov!r}")
+        self.fov = fov
+        for name, v in (("width", width), ("height", height)):
+            if int(v) != v or int(v) < 1:
+                raise ValueError(f"{name} must be an integer >= 1; got {v!r}")
+        self.width = int(width)
+        self.height = int(height)
+
+    @classmethod
+    def look_at(cls, position, target, up=(0, 0, 1), fov=45.0, width=64, height=64):
+        """A camera at ``position`` looking at ``target`` with ``up`` roughly up."""
+        p = np.asarray(position, dtype=np.float64)
+        forward = np.asarray(target, dtype=np.float64) - p
+        if np.linalg.norm(forward) < 1e-12:
+            raise ValueError("camera position and target coincide")
+        forward /= np.linalg.norm(forward)
+        up = np.asarray(up, dtype=np.float64)
+        right = np.cross(forward, up)
+        if np.linalg.norm(right) < 1e-9 * max(np.linalg.norm(up), 1e-300):
+            # looking along up: pick any perpendicular
+            right = np.cross(forward, [1.0, 0, 0] if abs(forward[0]) < 0.9 else [0, 1.0, 0])
+        right /= np.linalg.norm(right)
+        true_up = np.cross(right, forward)
+        return cls(p, np.column_stack([right, true_up, -forward]), fov, width, height)
+
+    @property
+    def screen_half_width(self):
+        """Half width of the image plane at distance 1: ``tan(fov / 2)``."""
+        return math.tan(math.radians(self.fov) / 2.0)
+
+    def _directions(self, x, y):
+        # x, y: image-plane coordinates at distance 1, any matching shapes
+        local = np.stack([x, y, -np.ones_like(x)], axis=-1)
+        d = local @ self.rotation.T
+        return d / np.linalg.norm(d, axis=-1, keepdims=True)
+
+    def pixel_plane(self, row, col):
+        """Image-plane coordinates (x, y) at distance 1 of a point in pixel units.
+
+        ``row`` and ``col`` are continuous: the pixel (r, c) covers
+        [r, r+1] x [c, c+1]; its centre is (r + 0.5, c + 0.5).
+        """
+        hw = self.screen_half_width
+        hh = hw * self.height / self.width
+        x = (np.asarray(col, dtype=np.float64) / self.width * 2.0 - 1.0) * hw
+        y = (1.0 - np.asarray(row, dtype=np.float64) / self.height * 2.0) * hh
+        return x, y
+
+    def ray(self, row, col):
+        """Origin and unit direction of the ray through a pixel's centre."""
+        if not (0 <= row < self.height and 0 <= col < self.width):
+            raise ValueError(f"pixel (row={row}, col={col}) is outside the "
+                             f"{self.height} x {self.width} image")
+        x, y = self.pixel_plane(row + 0.5, col + 0.5)
+        return self.position.copy(), self._directions(np.asarray(x), np.asarray(y))
+
+    def subpixel_offsets(self, supersampling=1):
+        """Offsets in [0, 1) of the s x s regular grid of sub-pixel ray positions.
+
+        Returns ndarray, shape (s*s, 2): (row offset, col offset), row-major.
+        """
+        s = int(supersampling)
+        if not 1 <= s <= 4:
+            raise ValueError(f"supersampling must be in 1-4; got {supersampling!r}")
+        g = (np.arange(s) + 0.5) / s
+        rr, cc = np.meshgrid(g, g, indexing="ij")
+        return np.column_stack([rr.ravel(), cc.ravel()])
+
+    def pixel_rays(self, supersampling=1):
+        """Rays for every pixel.
+
+        Returns
+        -------
+        origins, directions : ndarray of float64, shape (H, W, s*s, 3)
+        """
+        off = self.subpixel_offsets(supersampling)
+        rows = np.arange(self.height)[:, None, None] + off[None, None, :, 0]
+        cols = np.arange(self.width)[None, :, None] + off[None, None, :, 1]
+        rows, cols = np.broadcast_arrays(rows, cols)
+        d = self._directions(*self.pixel_plane(rows, cols))
+        o = np.broadcast_to(self.position, d.shape)
+        return o, d
+
+    def subpixel_rays(self, row, col, supersampling=1):
+        """Origins and directions of one pixel's s*s sub-rays, shape (s*s, 3)."""
+        if not (0 <= row < self.height and 0 <= col < self.width):
+            raise ValueError(f"pixel (row={row}, col={col}) is outside the "
+                             f"{self.height} x {self.width} image")
+        off = self.subpixel_offsets(supersampling)
+        d = self._directions(*self.pixel_plane(row + off[:, 0], col + off[:, 1]))
+        return np.broadcast_to(self.position, d.shape).copy(), d
+
+    def __repr__(self):
+        return (f"Camera(position={self.position.tolist()}, fov={self.fov}, "
+                f"{self.width}x{self.height})")

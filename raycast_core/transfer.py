@@ -1,0 +1,293 @@
+"""Transfer functions: a colour lookup table from density to RGBA, and opacity correction."""
+
+import json
+import math
+import os
+from dataclasses import dataclass
+
+import numpy as np
+
+__all__ = ["TransferFunction", "correct_opacity", "histogram", "Histogram"]
+
+
+def _check_rows(rows):
+    try:
+        rows = list(rows)
+    except TypeError:
+        raise ValueError("transfer function rows must be a sequence of (density, (r, g, b, a))") from None
+    if not rows:
+        raise ValueError("a transfer function needs at least one row")
+    out = []
+    for i, row in enumerate(rows):
+        try:
+            density, color = row
+            density = float(density)
+            color = tuple(float(c) for c in color)
+        except (TypeError, ValueError):
+            raise ValueError(f"transfer function row {i} must be (density, (r, g, b, a)); "
+                             f"got {row!r}") from None
+        if len(color) != 4:
+            raise ValueError(f"transfer function row {i}: colour must have 4 components "
+                             f"(r, g, b, a); got {len(color)}")
+        if not (math.isfinite(density) and 0.0 <= density <= 1.0):
+            raise ValueError(f"transfer function row {i}: density must be in [0, 1]; got {density!r}")
+        for name, c in zip("rgba", color):
+            if not (math.isfinite(c) and 0.0 <= c <= 1.0):
+                raise ValueError(f"transfer function row {i}: {name} must be in [0, 1]; got {c!r}")
+        out.append((density, color))
+    # sorted() is stable: rows with equal keys keep their order (a step)
+    return sorted(out, key=lambda r: r[0])
+
+
+class TransferFunction:
+    """A colour lookup table mapping density to RGBA.
+
+    Between rows, RGBA is interpolated linearly. Below the first key the first
+    row's colour holds; above the last key, the last row's. Rows with equal keys
+    make a step; at the key itself the later row wins.
+
+    Parameters
+    ----------
+    rows : sequence of (float, (float, float, float, float))
+        ``(density, (r, g, b, a))``, any number >= 1, all values in [0, 1].
+        Sorted by density on creation (stable for equal keys).
+
+    Examples
+    --------
+    >>> tf = TransferFunction([(1.0, (1, 1, 1, 0.3)), (0.0, (0, 0, 0, 0))])
+    >>> tf([0.5]).tolist()
+    [[0.5, 0.5, 0.5, 0.15000000596046448]]
+    >>> step = TransferFunction([(0, (0, 0, 0, 0)), (0.5, (1, 0, 0, 1)), (0.5, (0, 0, 1, 1))])
+    >>> step([0.5]).tolist()
+    [[0.0, 0.0, 1.0, 1.0]]
+    """
+
+    def __init__(self, rows):
+        self.rows = _check_rows(rows)
+        self.keys = np.array([r[0] for r in self.rows], dtype=np.float32)
+        self.colors = np.array([r[1] for r in self.rows], dtype=np.float32)
+        # 1 / interval width; 0 across steps and after the last key
+        dk = np.diff(self.keys)
+        nz = dk > 0
+        self._w_scale = np.zeros(len(self.keys), np.float32)
+        self._w_scale[:-1][nz] = 1.0 / dk[nz]
+        # per channel: value at each key and the change to the next key (hot path)
+        nxt = np.minimum(np.arange(len(self.keys)) + 1, len(self.keys) - 1)
+        self._base = [np.ascontiguousarray(self.colors[:, c]) for c in range(4)]
+        self._delta = [np.ascontiguousarray(self.colors[nxt, c] - self.colors[:, c])
+                       for c in range(4)]
+
+    def __len__(self):
+        return len(self.rows)
+
+    def __eq__(self, other):
+        return isinstance(other, TransferFunction) and self.rows == other.rows
+
+    def __repr__(self):
+        return f"TransferFunction({self.rows!r})"
+
+    def __call__(self, densities):
+        """RGBA for each density.
+
+        Parameters
+        ----------
+        densities : array_like, shape (...)
+
+        Returns
+        -------
+        ndarray, float32, shape (..., 4)
+        """
+        d = np.asarray(densities, dtype=np.float32)
+        shape = d.shape
+        d = d.reshape(-1)
+        lo = self._interval(d)
+        base = self.colors[lo]
+        w = (d - self.keys[lo]) * self._w_scale[lo]
+        np.clip(w, 0.0, 1.0, out=w)
+        hi = np.minimum(lo + 1, len(self.keys) - 1)
+        base += w[:, None] * (self.colors[hi] - base)
+        return base.reshape(shape + (4,))
+
+    def channels(self, densities, channels=(0, 1, 2, 3)):
+        """The table's r, g, b, a at each density, as separate float32 arrays.
+
+        Same values as :meth:`__call__`; faster for large arrays.
+        """
+        d = np.asarray(densities, dtype=np.float32)
+        lo = self._interval(d)
+        w = d - self.keys.take(lo)
+        w *= self._w_scale.take(lo)
+        np.clip(w, 0.0, 1.0, out=w)
+        out = []
+        for c in channels:
+            v = self._delta[c].take(lo)
+            v *= w
+            v += self._base[c].take(lo)
+            out.append(v)
+        return out
+
+    def _interval(self, d):
+        # side='right': at a repeated key the later row is the interval start
+        idx = np.searchsorted(self.keys, d, side="right")
+        idx -= 1
+        return np.clip(idx, 0, len(self.keys) - 1, out=idx)
+
+    def premultiplied(self, densities):
+        """(rgb * a, a) for each density: shape (..., 4), float32."""
+        c = self(densities)
+        c[..., :3] *= c[..., 3:4]
+        return c
+
+    def max_opacity_between(self, d_lo, d_hi):
+        """The largest alpha the table gives on each density interval [d_lo, d_hi].
+
+        Alpha is piecewise linear, so its maximum lies at an end or at a key inside.
+        Used to skip empty space. Shapes broadcast; returns float32.
+        """
+        d_lo = np.asarray(d_lo, np.float32)
+        d_hi = np.asarray(d_hi, np.float32)
+        a = np.maximum(self(d_lo)[..., 3], self(d_hi)[..., 3])
+        for k, alpha in zip(self.keys, self.colors[:, 3]):
+            inside = (d_lo <= k) & (k <= d_hi)
+            a = np.where(inside, np.maximum(a, alpha), a)
+        return a
+
+    # -- files -----------------------------------------------------------------------------
+    def to_json(self):
+        """The table as JSON text: ``{"transfer_function": [{"density": d, "color": [r,g,b,a]}]}``."""
+        return json.dumps({"transfer_function": [{"density": d, "color": list(c)}
+                                                  for d, c in self.rows]}, indent=1)
+
+    @classmethod
+    def from_json(cls, text, source="JSON text"):
+        """Read a table written by :meth:`to_json` (or a bare list of rows)."""
+        try:
+            obj = json.loads(text)
+        except json.JSONDecodeError as exc:
+            raise ValueError(f"{source} is not valid JSON: {exc}") from None
+        rows = obj.get("transfer_function") if isinstance(obj, dict) else obj
+        if not isinstance(rows, list):
+            raise ValueError(f"{source}: expected a 'transfer_function' list of rows")
+        parsed = []
+        for i, row in enumerate(rows):
+            if isinstance(row, dict):
+                if "density" not in row or "color" not in row:
+                    raise ValueError(f"{source}: row {i} needs 'density' and 'color'; got {row!r}")
+                parsed.append((row["density"], row["color"]))
+            else:
+                parsed.append(row)
+        try:
+            return cls(parsed)
+        except ValueError as exc:
+            raise ValueError(f"{source}: {exc}") from None
+
+    def save(self, path):
+        """Write the table to a JSON file."""
+        with open(path, "w", encoding="utf-8") as f:
+            f.write(self.to_json())
+
+    @classmethod
+    def load(cls, path):
+        """Read a table from a JSON file; errors name the file."""
+        path = os.fspath(path)
+        try:
+            with open(path, encoding="utf-8") as f:
+                text = f.read()
+        except UnicodeDecodeError:
+            raise ValueError(f"{path} is not a text (JSON) file") from None
+        return cls.from_json(text, source=path)
+
+    # -- from the data ---------------------------------------------------------------------
+    @classmethod
+    def suggest(cls, volume, peaks=3, alpha=0.3, bins=256, ignore_below=0.07):
+        """A table with a coloured row at each of the cropped histogram's main peaks.
+
+        Density 0 is clear, each peak gets a hue (low densities green, high
+        blue/red) at ``alpha``, and density 1 holds the last colour.
+        """
+        h = histogram(volume, bins=bins, ignore_below=ignore_below)
+        centres = 0.5 * (h.edges[:-1] + h.edges[1:])
+        counts = h.cropped.astype(np.float64)
+        # smooth, then local maxima by prominence of height
+        kernel = np.array([1, 2, 3, 2, 1], np.float64)
+        smooth = np.convolve(counts, kernel / kernel.sum(), mode="same")
+        is_peak = np.r_[False, (smooth[1:-1] > smooth[:-2]) & (smooth[1:-1] >= smooth[2:]), False]
+        idx = np.flatnonzero(is_peak & (smooth > 0))
+        idx = idx[np.argsort(smooth[idx])[::-1]][:peaks]
+        idx = np.sort(idx)
+        hues = [(0.0, 1.0, 0.0), (1.0, 1.0, 0.0), (1.0, 0.0, 0.0), (0.0, 0.0, 1.0),
+                (1.0, 0.0, 1.0), (0.0, 1.0, 1.0)]
+        rows = [(0.0, (0.0, 0.0, 0.0, 0.0))]
+        for n, i in enumerate(idx):
+            rows.append((round(float(centres[i]), 3), hues[n % len(hues)] + (alpha,)))
+        if not idx.size:
+            rows.append((1.0, (1.0, 1.0, 1.0, alpha)))
+        elif rows[-1][0] < 1.0:
+            rows.append((1.0, rows[-1][1][:3] + (0.0,)))
+        return cls(rows)
+
+
+@dataclass
+class Histogram:
+    """A density histogram, full and cropped (the thesis's Figure 8).
+
+    Attributes
+    ----------
+    edges : ndarray, shape (bins + 1,)
+    full : ndarray of int64, shape (bins,)
+        Counts of all voxel densities.
+    cropped : ndarray of int64, shape (bins,)
+        Counts of densities >= ``ignore_below`` (bins below it hold 0).
+    ignore_below : float
+    """
+
+    edges: np.ndarray
+    full: np.ndarray
+    cropped: np.ndarray
+    ignore_below: float
+
+
+def histogram(volume, bins=256, ignore_below=0.07):
+    """Histogram of a volume's voxel densities over [0, 1].
+
+    Works slice by slice so no float copy of the whole grid is made.
+
+    >>> from raycast_core.volume import Volume
+    >>> h = histogram(Volume(np.array([[[0, 51, 255]]], np.uint8)), bins=5)
+    >>> h.full.tolist(), h.cropped.tolist()
+    ([1, 1, 0, 0, 1], [0, 1, 0, 0, 1])
+    """
+    bins = int(bins)
+    if bins < 1:
+        raise ValueError(f"bins must be >= 1; got {bins}")
+    if not 0.0 <= float(ignore_below) <= 1.0:
+        raise ValueError(f"ignore_below must be in [0, 1]; got {ignore_below!r}")
+    edges = np.linspace(0.0, 1.0, bins + 1)
+    full = np.zeros(bins, np.int64)
+    cropped = np.zeros(bins, np.int64)
+    data = volume.data
+    for z in range(data.shape[2]):
+        d = volume.densities(data[:, :, z]).ravel()
+        idx = np.minimum((d * bins).astype(np.int64), bins - 1)
+        full += np.bincount(idx, minlength=bins)
+        keep = d >= np.float32(ignore_below)
+        cropped += np.bincount(idx[keep], minlength=bins)
+    return Histogram(edges, full, cropped, float(ignore_below))
+
+
+def correct_opacity(alpha, segment_length, reference_distance=0.1):
+    """Opacity of a segment: ``1 - (1 - alpha) ** (segment_length / reference_distance)``.
+
+    Computed as ``-expm1(r * log1p(-alpha))`` so tiny segments and alpha = 1 stay exact.
+
+    >>> float(correct_opacity(0.5, 0.2, 0.1))
+    0.75
+    >>> float(correct_opacity(1.0, 1e-9, 0.1))
+    1.0
+    """
+    a = np.asarray(alpha, dtype=np.float32)
+    r = np.asarray(segment_length, dtype=np.float32) / np.float32(reference_distance)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        out = -np.expm1(r * np.log1p(-a))
+    out = np.where(a >= 1.0, np.float32(1.0), out)
+    return np.clip(out, 0.0, 1.0).astype(np.float32, copy=False)
