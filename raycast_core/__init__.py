@@ -19,11 +19,8 @@ from .settings import METHODS, Settings
 from .transfer import Histogram, TransferFunction, correct_opacity, histogram
 from .volume import Volume
 
-try:  # written alongside; optional until present
-    from . import datasets
-    from .io import load_volume, save_volume
-except ImportError:  # pragma: no cover
-    pass
+from . import datasets
+from .io import load_volume, save_volume
 
 __all__ = [
     "Camera", "Composite", "FORMULAS", "Histogram", "LEGEND", "METHODS", "RayRecord",

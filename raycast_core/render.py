@@ -13,7 +13,7 @@ from .settings import Settings
 __all__ = ["render", "render_rays", "RenderCancelled"]
 
 # samples per block of (rays x consecutive samples): keeps the temporaries cache-sized
-_BLOCK_SAMPLES = 1 << 16
+_BLOCK_SAMPLES = 1 << 17
 _CHUNK_RAYS = 4096
 
 
@@ -88,7 +88,7 @@ def march(volume, tf, rays, settings, index, record=False, cancel_event=None, sk
     while active.size:
         if cancel_event is not None and cancel_event.is_set():
             raise RenderCancelled()
-        B = int(np.clip(_BLOCK_SAMPLES // active.size, 8, 1024 if record else 64))
+        B = int(np.clip(_BLOCK_SAMPLES // active.size, 8, 1024 if record else 32))
         rows = index[active]
         n = rays.n[rows]
         s = (np.arange(k0, k0 + B, dtype=np.float32) + np.float32(0.5)) * sd
@@ -108,23 +108,29 @@ def march(volume, tf, rays, settings, index, record=False, cancel_event=None, sk
             valid = np.ones((rows.size, B), bool)
             lengths = np.full((rows.size, B), sd, np.float32)
         u = [rays.entry[rows, a][:, None] + s * rays.step[rows, a][:, None] for a in range(3)]
-        work = slice(None)
-        if skip is not None:
-            cells, occupied = skip
-            hot = occupied.take(cells.index(*u)) & valid
-            busy = hot.any(axis=1)
-            if not busy.all():
-                work = np.flatnonzero(busy)
-                u = [c[work] for c in u]
-        if isinstance(work, slice) or work.size:
-            sub = (lambda a: a) if isinstance(work, slice) else (lambda a: a[work])
+        j = np.full(rows.size, -1, np.int64)
+        rec = None
+        if skip is None:
             d = sampler.at(*u)
-            j_w, rec = state.step_rows(work, d, sub(lengths), sub(valid), record)
-            j = np.full(rows.size, -1, np.int64)
-            j[work] = j_w
+            j, rec = state.step(d, lengths, valid, record)
         else:
-            j = np.full(rows.size, -1, np.int64)
-            rec = None
+            # only samples in occupied macrocells are taken; the rest have zero opacity
+            cells, occupied = skip
+            hot = occupied.take(cells.index(*u))
+            hot &= valid
+            busy = np.flatnonzero(hot.any(axis=1))
+            if busy.size:
+                if busy.size < rows.size:
+                    hot = hot[busy]
+                    u = [c[busy] for c in u]
+                    lengths_b = lengths[busy]
+                else:
+                    lengths_b = lengths
+                d = np.zeros(hot.shape, np.float32)
+                d[hot] = sampler.at(u[0][hot], u[1][hot], u[2][hot])
+                j_b, _ = state.step_rows(busy if busy.size < rows.size else slice(None),
+                                         d, lengths_b, hot, False)
+                j[busy] = j_b
         newly = (j >= 0) & ~frozen
         if record:
             for i, a in enumerate(active):

@@ -202,7 +202,8 @@ class _Sampler:
         for axis, p in enumerate((ux, uy, uz)):
             n = self.shape[axis]
             p -= np.float32(0.5)
-            np.clip(p, 0.0, n - 1, out=p)
+            np.maximum(p, 0.0, out=p)
+            np.minimum(p, n - 1, out=p)
             i0 = p.astype(np.intp)  # p >= 0, so truncation is floor
             if n > 1:
                 np.minimum(i0, n - 2, out=i0)
@@ -248,7 +249,8 @@ class _Sampler:
             c00 -= self.low
         if self.span != 1.0:
             c00 /= self.span
-        np.clip(c00, 0.0, 1.0, out=c00)
+        np.maximum(c00, 0.0, out=c00)
+        np.minimum(c00, 1.0, out=c00)
         return c00
 
 
@@ -290,7 +292,8 @@ class Macrocells:
         idx = None
         for axis, u in enumerate((ux, uy, uz)):
             i = (u * inv).astype(np.intp)
-            np.clip(i, 0, self.shape[axis] - 1, out=i)
+            np.maximum(i, 0, out=i)
+            np.minimum(i, self.shape[axis] - 1, out=i)
             if self.strides[axis] != 1:
                 i *= self.strides[axis]
             idx = i if idx is None else idx + i

@@ -117,7 +117,8 @@ class TransferFunction:
         lo = self._interval(d)
         w = d - self.keys.take(lo)
         w *= self._w_scale.take(lo)
-        np.clip(w, 0.0, 1.0, out=w)
+        np.maximum(w, 0.0, out=w)
+        np.minimum(w, 1.0, out=w)
         out = []
         for c in channels:
             v = self._delta[c].take(lo)
@@ -130,7 +131,8 @@ class TransferFunction:
         # side='right': at a repeated key the later row is the interval start
         idx = np.searchsorted(self.keys, d, side="right")
         idx -= 1
-        return np.clip(idx, 0, len(self.keys) - 1, out=idx)
+        np.maximum(idx, 0, out=idx)
+        return np.minimum(idx, len(self.keys) - 1, out=idx)
 
     def premultiplied(self, densities):
         """(rgb * a, a) for each density: shape (..., 4), float32."""

@@ -1,0 +1,348 @@
+"""Command line: ``python -m raycast_core render|ray|info|datasets|bench|demo``."""
+
+import argparse
+import os
+import sys
+import time
+
+import numpy as np
+
+from .camera import Camera
+from .settings import METHODS, Settings
+from .transfer import TransferFunction, histogram
+
+#: The default view, like the thesis's: the camera in front of the grid, 45 degrees.
+DEFAULT_CAMERA_POSITION = (0.0, -4.0, 0.0)
+DEFAULT_CAMERA_TARGET = (0.0, 0.0, 0.0)
+DEFAULT_FOV = 45.0
+
+
+class CLIError(Exception):
+    """A bad argument: printed as ``error: ...`` with exit status 2."""
+
+
+# -- shared arguments ------------------------------------------------------------------------
+def _add_volume_args(p):
+    g = p.add_argument_group("voxel grid")
+    src = g.add_mutually_exclusive_group()
+    src.add_argument("--dataset", default=None,
+                     help="a built-in or local dataset (see `datasets`); default buckyball")
+    src.add_argument("--file", default=None,
+                     help="a volume file: .raw, .raw.gz, .npy or .vdb")
+    g.add_argument("--dims", nargs=3, type=int, metavar=("NX", "NY", "NZ"),
+                   help="raw files: dimensions (default: parsed from the name or a JSON sidecar)")
+    g.add_argument("--dtype", help="raw files: voxel type, e.g. uint8, int16, float32")
+    g.add_argument("--spacing", nargs=3, type=float, metavar=("SX", "SY", "SZ"),
+                   help="voxel spacing (sets the grid's aspect ratio)")
+    g.add_argument("--value-range", nargs=2, type=float, metavar=("LO", "HI"),
+                   help="stored values mapped to densities 0 and 1")
+
+
+def _add_render_args(p):
+    g = p.add_argument_group("ray casting")
+    g.add_argument("--method", choices=METHODS, default="accumulate", help="compositing method")
+    g.add_argument("--sample-distance", type=float, default=0.1,
+                   help="distance between samples, world units (default 0.1)")
+    g.add_argument("--opacity-cutoff", type=float, default=0.99,
+                   help="accumulate stops once the composited opacity reaches this (default 0.99)")
+    g.add_argument("--density-matching-value", type=float, default=0.5,
+                   help="the density 'first' looks for (default 0.5)")
+    g.add_argument("--no-opacity-correction", action="store_true",
+                   help="use the table's alpha as it is, whatever the sample distance")
+    g.add_argument("--reference-distance", type=float, default=0.1,
+                   help="segment length at which the table's alpha holds as it is (default 0.1)")
+    g.add_argument("--early-ray-termination", action="store_true",
+                   help="stop sampling once T is true (the image is the same)")
+    g.add_argument("--supersampling", type=int, default=1, help="s x s rays per pixel, 1-4")
+    g.add_argument("--background", nargs=3, type=float, default=(0.0, 0.0, 0.0),
+                   metavar=("R", "G", "B"), help="background colour (default black)")
+    g.add_argument("--tf", default=None,
+                   help="transfer function: a preset name (see `datasets`) or a JSON file; "
+                        "default the dataset's recommended table")
+    c = p.add_argument_group("camera")
+    c.add_argument("--size", nargs="+", type=int, default=[256], metavar="N",
+                   help="image size: W [H] in pixels (default 256)")
+    c.add_argument("--camera-position", nargs=3, type=float, metavar=("X", "Y", "Z"),
+                   default=DEFAULT_CAMERA_POSITION, help="default 0 -4 0 (in front of the grid)")
+    c.add_argument("--camera-target", nargs=3, type=float, metavar=("X", "Y", "Z"),
+                   default=DEFAULT_CAMERA_TARGET, help="default the grid's centre")
+    c.add_argument("--fov", type=float, default=DEFAULT_FOV,
+                   help="horizontal field of view, degrees (default 45)")
+
+
+def _volume(args):
+    from . import datasets
+    from .io import load_volume
+    if args.file:
+        try:
+            return load_volume(args.file, dims=args.dims, dtype=args.dtype,
+                               spacing=args.spacing, value_range=args.value_range)
+        except (OSError, ValueError) as exc:
+            raise CLIError(str(exc)) from None
+    name = args.dataset or "buckyball"
+    try:
+        vol = datasets.load(name)
+    except (KeyError, ValueError) as exc:
+        raise CLIError(str(exc).strip("'\"")) from None
+    if args.spacing or args.value_range:
+        from .volume import Volume
+        vol = Volume(vol.data, spacing=args.spacing or vol.spacing,
+                     value_range=args.value_range or None, name=vol.name)
+    return vol
+
+
+def _transfer_function(args, vol):
+    from . import datasets
+    if args.tf:
+        if os.path.isfile(args.tf):
+            try:
+                return TransferFunction.load(args.tf)
+            except ValueError as exc:
+                raise CLIError(str(exc)) from None
+        presets = {k.lower(): v for k, v in datasets.PRESETS.items()}
+        if args.tf.lower() in presets:
+            return TransferFunction(presets[args.tf.lower()])
+        raise CLIError(f"--tf {args.tf!r} is neither a JSON file nor a preset; presets: "
+                       f"{', '.join(datasets.PRESETS)}")
+    name = args.dataset or ("buckyball" if not args.file else None)
+    if name:
+        try:
+            return TransferFunction(datasets.recommended_transfer_function(name))
+        except KeyError:
+            pass
+    return TransferFunction.suggest(vol)
+
+
+def _settings(args):
+    try:
+        return Settings(method=args.method, sample_distance=args.sample_distance,
+                        opacity_cutoff=args.opacity_cutoff,
+                        density_matching_value=args.density_matching_value,
+                        early_ray_termination=args.early_ray_termination,
+                        opacity_correction=not args.no_opacity_correction,
+                        reference_distance=args.reference_distance,
+                        background=tuple(args.background), supersampling=args.supersampling)
+    except ValueError as exc:
+        raise CLIError(str(exc)) from None
+
+
+def _camera(args):
+    size = args.size
+    if len(size) not in (1, 2) or min(size) < 1 or max(size) > 8192:
+        raise CLIError(f"--size takes W or W H, each 1-8192; got {' '.join(map(str, size))}")
+    w, h = size[0], size[-1]
+    try:
+        return Camera.look_at(args.camera_position, args.camera_target, fov=args.fov,
+                              width=w, height=h)
+    except ValueError as exc:
+        raise CLIError(str(exc)) from None
+
+
+def write_png(path, image, alpha=False):
+    """Write an (H, W, 4) float image in [0, 1] as an 8-bit PNG (Pillow)."""
+    try:
+        from PIL import Image
+    except ImportError:
+        raise CLIError("writing PNG needs Pillow: pip install pillow") from None
+    path = os.fspath(path)
+    if not path.lower().endswith(".png"):
+        raise CLIError(f"output must be a .png file; got {path!r}")
+    parent = os.path.dirname(os.path.abspath(path))
+    if not os.path.isdir(parent):
+        raise CLIError(f"output folder {parent} does not exist")
+    px = np.clip(np.asarray(image, np.float32), 0.0, 1.0)
+    px = (px * 255.0 + 0.5).astype(np.uint8)
+    if not alpha:
+        px = px[..., :3]
+    Image.fromarray(np.ascontiguousarray(px), "RGBA" if alpha else "RGB").save(path)
+    return path
+
+
+# -- commands -------------------------------------------------------------------------------
+def cmd_render(args):
+    from .render import render
+    vol = _volume(args)
+    tf = _transfer_function(args, vol)
+    settings = _settings(args)
+    cam = _camera(args)
+    t0 = time.perf_counter()
+    img = render(vol, tf, cam, settings)
+    dt = time.perf_counter() - t0
+    write_png(args.out, img, alpha=args.alpha)
+    print(f"wrote {args.out} ({cam.width}x{cam.height}, {settings.method}, "
+          f"sample distance {settings.sample_distance:g}, {dt:.2f} s)")
+    return 0
+
+
+def cmd_ray(args):
+    from .record import cast_pixel
+    vol = _volume(args)
+    tf = _transfer_function(args, vol)
+    settings = _settings(args)
+    cam = _camera(args)
+    row, col = args.pixel if args.pixel else (cam.height // 2, cam.width // 2)
+    try:
+        records = cast_pixel(vol, tf, cam, row, col, settings)
+    except ValueError as exc:
+        raise CLIError(str(exc)) from None
+    rec = records[0]
+    print(f"pixel (row {row}, col {col}) of {cam.width}x{cam.height}: {settings.method}, "
+          f"sample distance {settings.sample_distance:g}")
+    if rec.hit:
+        print(f"ray enters the grid at t = {rec.t_in:.4f} and leaves at t = {rec.t_out:.4f}; "
+              f"{len(rec)} samples")
+    print()
+    for sym, text in rec.legend:
+        print(f"  {sym:>5}  {text}")
+    print()
+    print(rec.formulas())
+    print()
+    print(rec.table_text(decimals=args.decimals))
+    color = np.mean([r.color for r in records], axis=0)
+    print()
+    print("pixel colour (r, g, b, a): " + " ".join(f"{c:.3f}" for c in color))
+    if args.csv:
+        with open(args.csv, "w", encoding="utf-8") as f:
+            f.write(rec.table_csv())
+        print(f"wrote {args.csv}")
+    return 0
+
+
+def cmd_info(args):
+    vol = _volume(args)
+    nx, ny, nz = vol.shape
+    print(f"name        {vol.name or args.dataset or args.file}")
+    print(f"dims        {nx} x {ny} x {nz}")
+    print(f"dtype       {vol.dtype}")
+    print(f"memory      {vol.nbytes / 1e6:.2f} MB")
+    print(f"spacing     {' '.join(f'{s:g}' for s in vol.spacing)}")
+    print(f"box         {' x '.join(f'{2 * h:.3f}' for h in vol.half_extent)} (grid frame)")
+    print(f"value range {vol.value_range[0]:g} .. {vol.value_range[1]:g} -> density 0 .. 1")
+    h = histogram(vol, bins=args.bins)
+    print()
+    for label, counts in (("full histogram", h.full), (f"cropped below {h.ignore_below:g}",
+                                                        h.cropped)):
+        print(label + ":")
+        top = max(int(counts.max()), 1)
+        for i in range(0, args.bins, max(args.bins // 16, 1)):
+            c = int(counts[i:i + max(args.bins // 16, 1)].sum())
+            bar = "#" * int(round(40 * c / max(top * max(args.bins // 16, 1), 1) ** 1))
+            print(f"  {h.edges[i]:.3f}  {c:>10d}  {bar}")
+    tf = TransferFunction.suggest(vol)
+    print()
+    print("suggested transfer function:")
+    for d, c in tf.rows:
+        print(f"  {d:.3f}  ({c[0]:.2f}, {c[1]:.2f}, {c[2]:.2f}, {c[3]:.2f})")
+    return 0
+
+
+def cmd_datasets(args):
+    from . import datasets
+    print("built-in datasets:")
+    for name in datasets.names(include_local=False):
+        print(f"  {name}")
+    local = datasets.local_volumes()
+    if local:
+        print("local volumes:")
+        for v in local:
+            print(f"  {v.name:<16} {'x'.join(map(str, v.dims))} {v.dtype}  {v.path}")
+    print("transfer function presets:")
+    for name in datasets.PRESETS:
+        print(f"  {name}")
+    return 0
+
+
+def cmd_demo(args):
+    """Render the built-in datasets with each compositing method into ``--out``."""
+    from . import datasets
+    from .render import render
+    out = os.path.abspath(args.out)
+    os.makedirs(out, exist_ok=True)
+    written = []
+    cam = Camera.look_at(DEFAULT_CAMERA_POSITION, DEFAULT_CAMERA_TARGET, fov=DEFAULT_FOV,
+                         width=args.size, height=args.size)
+    for name in datasets.names(include_local=False):
+        vol = datasets.load(name)
+        tf = TransferFunction(datasets.recommended_transfer_function(name))
+        for method in METHODS:
+            s = Settings(method=method, sample_distance=args.sample_distance,
+                         density_matching_value=0.3)
+            t0 = time.perf_counter()
+            img = render(vol, tf, cam, s)
+            path = write_png(os.path.join(out, f"{name}_{method}.png"), img)
+            written.append(path)
+            print(f"  {name:<15} {method:<10} {time.perf_counter() - t0:6.2f} s  {path}")
+    print(f"\n{len(written)} images in {out}")
+    return 0
+
+
+def cmd_bench(args):
+    from . import bench
+    return bench.main(args)
+
+
+def build_parser():
+    p = argparse.ArgumentParser(prog="python -m raycast_core",
+                                description="Virtual Ray Caster: a volume ray caster you can "
+                                            "inspect ray by ray.")
+    sub = p.add_subparsers(dest="command", required=True)
+
+    r = sub.add_parser("render", help="ray cast an image to a PNG",
+                       description="Ray cast a whole image of a voxel grid and write a PNG.")
+    _add_volume_args(r)
+    _add_render_args(r)
+    r.add_argument("--out", required=True, help="output .png path")
+    r.add_argument("--alpha", action="store_true", help="keep the composited opacity as alpha")
+    r.set_defaults(func=cmd_render)
+
+    y = sub.add_parser("ray", help="print one pixel's ray calculation table",
+                       description="Cast the ray of one pixel and print how its colour was "
+                                   "composited, sample by sample.")
+    _add_volume_args(y)
+    _add_render_args(y)
+    y.add_argument("--pixel", nargs=2, type=int, metavar=("ROW", "COL"),
+                   help="pixel (row 0 at the top); default the centre")
+    y.add_argument("--decimals", type=int, default=3, help="digits in the table (default 3)")
+    y.add_argument("--csv", help="also write the table to this CSV file")
+    y.set_defaults(func=cmd_ray, size=[8])
+
+    i = sub.add_parser("info", help="dims, dtype, value range and histogram of a volume")
+    _add_volume_args(i)
+    i.add_argument("--bins", type=int, default=256)
+    i.set_defaults(func=cmd_info)
+
+    d = sub.add_parser("datasets", help="list built-in datasets, local volumes and presets")
+    d.set_defaults(func=cmd_datasets)
+
+    m = sub.add_parser("demo", help="render every built-in dataset with each method")
+    m.add_argument("--out", default="out", help="output folder (default out)")
+    m.add_argument("--size", type=int, default=200, help="image size (default 200)")
+    m.add_argument("--sample-distance", type=float, default=0.01)
+    m.set_defaults(func=cmd_demo)
+
+    b = sub.add_parser("bench", help="speed benchmarks (not tests)",
+                       description="Seconds per frame and samples per second for each method "
+                                   "on a 256^3 CT-like volume at 512x512, and raw load time.")
+    b.add_argument("--size", type=int, default=512, help="image size (default 512)")
+    b.add_argument("--volume-size", type=int, default=256, help="ct_phantom size (default 256)")
+    b.add_argument("--samples-per-ray", type=float, default=350.0,
+                   help="sets the sample distance so hit rays take about this many samples")
+    b.add_argument("--repeat", type=int, default=3, help="best of N runs (default 3)")
+    b.add_argument("--threads", type=int, default=None)
+    b.add_argument("--methods", nargs="+", choices=METHODS, default=list(METHODS))
+    b.set_defaults(func=cmd_bench)
+    return p
+
+
+def main(argv=None):
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    try:
+        return args.func(args)
+    except CLIError as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return 2
+
+
+if __name__ == "__main__":  # pragma: no cover
+    sys.exit(main())
