@@ -12,7 +12,7 @@ from .settings import METHODS, Settings
 from .transfer import TransferFunction, histogram
 
 #: The default view, like the thesis's: the camera in front of the grid, 45 degrees.
-DEFAULT_CAMERA_POSITION = (0.0, -4.0, 0.0)
+DEFAULT_CAMERA_POSITION = (0.8, -3.6, 1.2)
 DEFAULT_CAMERA_TARGET = (0.0, 0.0, 0.0)
 DEFAULT_FOV = 45.0
 
@@ -63,7 +63,7 @@ def _add_render_args(p):
     c.add_argument("--size", nargs="+", type=int, default=[256], metavar="N",
                    help="image size: W [H] in pixels (default 256)")
     c.add_argument("--camera-position", nargs=3, type=float, metavar=("X", "Y", "Z"),
-                   default=DEFAULT_CAMERA_POSITION, help="default 0 -4 0 (in front of the grid)")
+                   default=DEFAULT_CAMERA_POSITION, help="default 0.8 -3.6 1.2 (in front of the grid, a little above)")
     c.add_argument("--camera-target", nargs=3, type=float, metavar=("X", "Y", "Z"),
                    default=DEFAULT_CAMERA_TARGET, help="default the grid's centre")
     c.add_argument("--fov", type=float, default=DEFAULT_FOV,
@@ -272,8 +272,21 @@ def cmd_demo(args):
             path = write_png(os.path.join(out, f"{name}_{method}.png"), img)
             written.append(path)
             print(f"  {name:<15} {method:<10} {time.perf_counter() - t0:6.2f} s  {path}")
-    print(f"\n{len(written)} images in {out}")
+    sheet = _contact_sheet(written, len(METHODS), os.path.join(out, "contact_sheet.png"))
+    print(f"\n{len(written)} images in {out}; all of them on one page: {sheet}")
     return 0
+
+
+def _contact_sheet(paths, columns, out_path):
+    from PIL import Image
+    images = [Image.open(p) for p in paths]
+    w, h = images[0].size
+    rows = -(-len(images) // columns)
+    sheet = Image.new("RGB", (columns * w, rows * h))
+    for i, im in enumerate(images):
+        sheet.paste(im, ((i % columns) * w, (i // columns) * h))
+    sheet.save(out_path)
+    return out_path
 
 
 def cmd_bench(args):

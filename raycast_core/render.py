@@ -59,6 +59,31 @@ def _occupancy(volume, tf, settings):
     return cells, occupied.ravel()
 
 
+def _occupied_span(skip, rays, rows, sd, n):
+    """Per ray, the range of sample indices inside the box around all occupied macrocells.
+
+    Samples outside it lie in empty macrocells, so skipping them changes nothing.
+    """
+    cells, occupied = skip
+    occ = occupied.reshape(cells.shape)
+    k_next = np.zeros(rows.size, np.int64)
+    k_stop = n.copy()
+    if not occ.any():
+        return k_stop, k_stop  # nothing to sample at all
+    lo = np.array([np.flatnonzero(occ.any(axis=tuple(b for b in range(3) if b != a))).min()
+                   for a in range(3)], np.float64) * cells.size
+    hi = np.array([np.flatnonzero(occ.any(axis=tuple(b for b in range(3) if b != a))).max() + 1
+                   for a in range(3)], np.float64) * cells.size
+    e = rays.entry[rows].astype(np.float64)
+    d = rays.step[rows].astype(np.float64)
+    # from the entry point: s in [s_in, s_out] is inside the occupied box
+    s_in, s_out, hit = intersect_box(e, d, lo - 1e-3, hi + 1e-3)
+    k_next = np.where(hit, np.floor(s_in / float(sd)) - 1, k_stop).astype(np.int64)
+    np.maximum(k_next, 0, out=k_next)
+    k_end = np.where(hit, np.ceil(s_out / float(sd)) + 1, 0).astype(np.int64)
+    return k_next, np.minimum(k_stop, k_end)
+
+
 def march(volume, tf, rays, settings, index, record=False, cancel_event=None, skip=None):
     """Sample and composite rays ``index`` of ``rays``.
 
@@ -84,29 +109,34 @@ def march(volume, tf, rays, settings, index, record=False, cancel_event=None, sk
     blocks = [[] for _ in range(R)] if record else None
     sd = np.float32(settings.sample_distance)
     accumulate = settings.method == "accumulate"
-    k0 = 0
+    # per ray: the next sample to take, and one past the last one that can matter
+    k_next = np.zeros(active.size, np.int64)
+    k_stop = n_all[active].copy()
+    if skip is not None:
+        k_next, k_stop = _occupied_span(skip, rays, index[active], sd, k_stop)
+        alive = k_next < k_stop
+        active, k_next, k_stop = active[alive], k_next[alive], k_stop[alive]
+        state.compact(alive)
+        frozen = frozen[alive]
     while active.size:
         if cancel_event is not None and cancel_event.is_set():
             raise RenderCancelled()
         B = int(np.clip(_BLOCK_SAMPLES // active.size, 8, 1024 if record else 32))
         rows = index[active]
         n = rays.n[rows]
-        s = (np.arange(k0, k0 + B, dtype=np.float32) + np.float32(0.5)) * sd
-        ends = n - 1 - k0  # block column of each ray's last sample
-        if np.any(ends < B):  # some rays end here: a shorter last segment, then nothing
-            s = np.repeat(s[None, :], rows.size, axis=0)
-            lengths = np.full((rows.size, B), sd, np.float32)
+        k = k_next[:, None] + np.arange(B)
+        s = (k + 0.5).astype(np.float32)
+        s *= sd
+        ends = n - 1 - k_next  # block column of each ray's last sample
+        lengths = np.full((rows.size, B), sd, np.float32)
+        valid = k < k_stop[:, None]
+        if np.any(ends < B):  # some rays end here: a shorter last segment
             m = np.flatnonzero(ends < B)
             last_start = (n[m] - 1) * float(sd)
             last_len = rays.length[rows[m]] - last_start
             s[m, ends[m]] = last_start + 0.5 * last_len
             lengths[m, ends[m]] = last_len
-            valid = np.arange(B)[None, :] <= ends[:, None]
-            lengths[~valid] = 0.0
-        else:
-            s = np.broadcast_to(s, (rows.size, B))
-            valid = np.ones((rows.size, B), bool)
-            lengths = np.full((rows.size, B), sd, np.float32)
+        lengths[~valid] = 0.0
         u = [rays.entry[rows, a][:, None] + s * rays.step[rows, a][:, None] for a in range(3)]
         j = np.full(rows.size, -1, np.int64)
         rec = None
@@ -140,12 +170,12 @@ def march(volume, tf, rays, settings, index, record=False, cancel_event=None, sk
                                   "densities": d[i, :nv],
                                   **{k: v[i, :nv] for k, v in rec.items()}})
         if np.any(newly):
-            term_out[active[newly]] = k0 + j[newly]
+            term_out[active[newly]] = k_next[newly] + j[newly]
             if accumulate:
                 C, O = state.final()
                 C_out[active[newly]] = C[newly]
                 O_out[active[newly]] = O[newly]
-        finished = n <= k0 + B
+        finished = k_stop <= k_next + B
         if keep_sampling:
             frozen |= newly
             done = finished
@@ -160,8 +190,10 @@ def march(volume, tf, rays, settings, index, record=False, cancel_event=None, sk
             keep = ~done
             active = active[keep]
             frozen = frozen[keep]
+            k_next = k_next[keep]
+            k_stop = k_stop[keep]
             state.compact(keep)
-        k0 += B
+        k_next = k_next + B
     return C_out, O_out, term_out, blocks
 
 

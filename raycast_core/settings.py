@@ -10,19 +10,19 @@ METHODS = ("accumulate", "average", "maximum", "first")
 
 
 def _check_unit(name, value):
-    value = _check_real(name, value)
+    value = _check_real(name, value, "in [0, 1]")
     if not 0.0 <= value <= 1.0:
         raise ValueError(f"{name} must be in [0, 1]; got {value!r}")
     return value
 
 
-def _check_real(name, value):
+def _check_real(name, value, allowed):
     try:
         value = float(value)
     except (TypeError, ValueError):
-        raise ValueError(f"{name} must be a number; got {value!r}") from None
+        raise ValueError(f"{name} must be a number {allowed}; got {value!r}") from None
     if not math.isfinite(value):
-        raise ValueError(f"{name} must be finite; got {value!r}")
+        raise ValueError(f"{name} must be a finite number {allowed}; got {value!r}")
     return value
 
 
@@ -77,7 +77,7 @@ class Settings:
         if self.method not in METHODS:
             raise ValueError(f"method must be one of {', '.join(METHODS)}; got {self.method!r}")
         for name in ("sample_distance", "reference_distance"):
-            v = _check_real(name, getattr(self, name))
+            v = _check_real(name, getattr(self, name), "> 0")
             if v <= 0:
                 raise ValueError(f"{name} must be > 0; got {v!r}")
             set_(name, v)

@@ -68,7 +68,7 @@ class TransferFunction:
         self.colors = np.array([r[1] for r in self.rows], dtype=np.float32)
         # 1 / interval width; 0 across steps and after the last key
         dk = np.diff(self.keys)
-        nz = dk > 0
+        nz = dk > 1e-30  # narrower intervals are steps (1 / dk would overflow float32)
         self._w_scale = np.zeros(len(self.keys), np.float32)
         self._w_scale[:-1][nz] = 1.0 / dk[nz]
         # per channel: value at each key and the change to the next key (hot path)
