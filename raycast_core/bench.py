@@ -75,6 +75,7 @@ def load_time(shape=(256, 256, 128), repeat=3):
 
 def main(args):
     from .datasets import load
+    args.size = args.size or 512
     print(f"machine: {machine()}")
     print(f"date:    {time.strftime('%Y-%m-%d')}")
     t0 = time.perf_counter()

@@ -290,6 +290,9 @@ def _contact_sheet(paths, columns, out_path):
 
 
 def cmd_bench(args):
+    if args.kind == "accuracy":
+        from . import accuracy
+        return accuracy.main(args)
     from . import bench
     return bench.main(args)
 
@@ -334,9 +337,16 @@ def build_parser():
     m.set_defaults(func=cmd_demo)
 
     b = sub.add_parser("bench", help="speed benchmarks (not tests)",
-                       description="Seconds per frame and samples per second for each method "
-                                   "on a 256^3 CT-like volume at 512x512, and raw load time.")
-    b.add_argument("--size", type=int, default=512, help="image size (default 512)")
+                       description="speed: seconds per frame and samples per second for each "
+                                   "method on a 256^3 CT-like volume at 512x512, and the load "
+                                   "time of a 256x256x128 raw file.")
+    b.add_argument("kind", nargs="?", default="speed", choices=("speed", "accuracy"),
+                   help="speed (default), or accuracy: speed against error of every method "
+                        "and option against exact references")
+    b.add_argument("--out", default="out/bench", help="accuracy: folder for the CSV and plot")
+    b.add_argument("--quick", action="store_true", help="accuracy: a small, fast version")
+    b.add_argument("--size", type=int, default=None,
+                   help="image size (default 512 for speed, 64 for accuracy)")
     b.add_argument("--volume-size", type=int, default=256, help="ct_phantom size (default 256)")
     b.add_argument("--samples-per-ray", type=float, default=350.0,
                    help="sets the sample distance so hit rays take about this many samples")

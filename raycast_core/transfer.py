@@ -128,7 +128,13 @@ class TransferFunction:
         return out
 
     def _interval(self, d):
-        # side='right': at a repeated key the later row is the interval start
+        # the number of keys <= d, less one: at a repeated key the later row starts
+        if len(self.keys) <= 8:  # a few comparisons beat a binary search per element
+            idx = np.full(d.shape, -1, np.intp)
+            for k in self.keys[1:]:
+                idx += d >= k
+            idx += 1
+            return idx
         idx = np.searchsorted(self.keys, d, side="right")
         idx -= 1
         np.maximum(idx, 0, out=idx)
