@@ -115,6 +115,11 @@ def march(volume, tf, rays, settings, index, record=False, cancel_event=None, sk
     if skip is not None:
         k_next, k_stop = _occupied_span(skip, rays, index[active], sd, k_stop)
         alive = k_next < k_stop
+        if not accumulate:
+            # first: a ray that meets no occupied macrocell never matches, giving f(0)
+            C, O = method_state(1, settings, tf).final()
+            C_out[active[~alive]] = C[0]
+            O_out[active[~alive]] = O[0]
         active, k_next, k_stop = active[alive], k_next[alive], k_stop[alive]
         state.compact(alive)
         frozen = frozen[alive]

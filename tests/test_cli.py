@@ -1,0 +1,223 @@
+"""Specification tests for the command line, `python -m raycast_core ...`.
+
+Each run happens in an empty working directory with HOME pointed at an empty directory, so
+that anything written outside the given output path shows up.
+"""
+
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+import raycast_core as rc
+
+REPO = Path(__file__).resolve().parents[1]
+DATASETS = ("buckyball", "marschner_lobb", "shells", "ct_phantom")
+
+
+@pytest.fixture
+def sandbox(tmp_path):
+    cwd, home, out = tmp_path / "cwd", tmp_path / "home", tmp_path / "out"
+    for p in (cwd, home, out):
+        p.mkdir()
+    return cwd, home, out
+
+
+def run_cli(sandbox, *args, timeout=60):
+    cwd, home, _ = sandbox
+    env = dict(os.environ)
+    env.update(HOME=str(home), PYTHONDONTWRITEBYTECODE="1", MPLBACKEND="Agg",
+               PYTHONPATH=str(REPO) + os.pathsep + env.get("PYTHONPATH", ""))
+    for key in ("XDG_CACHE_HOME", "XDG_DATA_HOME", "XDG_CONFIG_HOME"):
+        env.pop(key, None)
+    return subprocess.run([sys.executable, "-m", "raycast_core", *map(str, args)], cwd=cwd,
+                          env=env, capture_output=True, text=True, timeout=timeout)
+
+
+def listing(path):
+    return sorted(str(p.relative_to(path)) for p in path.rglob("*"))
+
+
+def assert_nothing_else_written(sandbox):
+    cwd, home, _ = sandbox
+    assert listing(cwd) == []
+    assert listing(home) == []
+
+
+# -- datasets, info, help ------------------------------------------------------------------
+
+def test_datasets_lists_the_built_in_names(sandbox):
+    r = run_cli(sandbox, "datasets")
+    assert r.returncode == 0, r.stderr
+    for name in DATASETS:
+        assert name in r.stdout
+    assert_nothing_else_written(sandbox)
+
+
+@pytest.mark.parametrize("command", ["render", "ray", "info", "datasets"])
+def test_each_command_has_help(sandbox, command):
+    r = run_cli(sandbox, command, "--help")
+    assert r.returncode == 0, r.stderr
+    assert "usage" in r.stdout.lower()
+
+
+def test_info_prints_dims_and_dtype(sandbox):
+    vol = rc.datasets.load("shells")
+    r = run_cli(sandbox, "info", "--dataset", "shells")
+    assert r.returncode == 0, r.stderr
+    for n in vol.shape:
+        assert str(n) in r.stdout
+    assert str(vol.dtype) in r.stdout
+    assert_nothing_else_written(sandbox)
+
+
+# -- render --------------------------------------------------------------------------------
+
+def read_png(path):
+    from PIL import Image
+    with Image.open(path) as im:
+        assert im.format == "PNG"
+        return im.size, np.asarray(im.convert("RGBA"))
+
+
+@pytest.mark.parametrize("method", ["accumulate", "average", "maximum", "first"])
+def test_render_writes_only_the_given_png(sandbox, method):
+    _, _, out = sandbox
+    target = out / f"{method}.png"
+    r = run_cli(sandbox, "render", "--dataset", "shells", "--method", method,
+                "--sample-distance", "0.1", "--size", "8", "--out", target)
+    assert r.returncode == 0, r.stderr
+    assert listing(out) == [f"{method}.png"]
+    size, pixels = read_png(target)
+    assert size == (8, 8)
+    assert_nothing_else_written(sandbox)
+
+
+def test_render_size_is_width_then_height(sandbox):
+    _, _, out = sandbox
+    target = out / "wide.png"
+    r = run_cli(sandbox, "render", "--dataset", "buckyball", "--sample-distance", "0.2",
+                "--size", "12", "7", "--out", target)
+    assert r.returncode == 0, r.stderr
+    size, _ = read_png(target)
+    assert size == (12, 7)   # PIL gives (width, height)
+
+
+def test_render_with_a_json_table_and_a_camera(sandbox):
+    cwd, _, out = sandbox
+    tf_path = out / "table.json"
+    rc.TransferFunction([(0.0, (0, 0, 0, 0)), (1.0, (1, 0, 0, 1))]).save(tf_path)
+    target = out / "view.png"
+    r = run_cli(sandbox, "render", "--dataset", "shells", "--sample-distance", "0.1",
+                "--size", "9", "--tf", tf_path, "--camera-position", "0", "-4", "0",
+                "--camera-target", "0", "0", "0", "--fov", "40", "--out", target)
+    assert r.returncode == 0, r.stderr
+    assert listing(out) == ["table.json", "view.png"]
+    _, pixels = read_png(target)
+    # a red-only table: no green or blue anywhere, and the centre is hit
+    assert pixels[..., 1].max() == 0 and pixels[..., 2].max() == 0
+    assert pixels[4, 4, 0] > 0
+    assert_nothing_else_written(sandbox)
+
+
+def test_render_matches_the_api_render(sandbox):
+    _, _, out = sandbox
+    tf_path = out / "tf.json"
+    rc.TransferFunction([(0.0, (0, 0, 0, 0)), (1.0, (1, 1, 1, 1))]).save(tf_path)
+    target = out / "api.png"
+    r = run_cli(sandbox, "render", "--dataset", "shells", "--method", "maximum",
+                "--sample-distance", "0.05", "--size", "10", "--tf", tf_path,
+                "--camera-position", "0.5", "-3.5", "0.5", "--camera-target", "0", "0", "0",
+                "--fov", "45", "--out", target)
+    assert r.returncode == 0, r.stderr
+    vol = rc.datasets.load("shells")
+    cam = rc.Camera.look_at((0.5, -3.5, 0.5), (0, 0, 0), fov=45.0, width=10, height=10)
+    img = rc.render(vol, rc.TransferFunction.load(tf_path), cam,
+                    rc.Settings(method="maximum", sample_distance=0.05))
+    _, pixels = read_png(target)
+    # the PNG holds the image's colours C + (1 - O) background; 8-bit quantisation allows
+    # one or two steps
+    rgb = np.clip(img[..., :3], 0, 1) * 255
+    assert np.abs(pixels[..., :3].astype(float) - rgb).max() <= 2.0
+
+
+# -- ray -----------------------------------------------------------------------------------
+
+def test_ray_prints_the_breakdown_table(sandbox):
+    r = run_cli(sandbox, "ray", "--dataset", "shells", "--pixel", "4", "4", "--size", "9",
+                "--method", "first", "--sample-distance", "0.05")
+    assert r.returncode == 0, r.stderr
+    lines = [line for line in r.stdout.splitlines() if line.strip()]
+    assert len(lines) >= 3
+    assert "Ray Termination" in r.stdout
+    assert_nothing_else_written(sandbox)
+
+
+def test_ray_table_matches_the_api_record(sandbox):
+    r = run_cli(sandbox, "ray", "--dataset", "shells", "--pixel", "2", "3", "--size", "6",
+                "--method", "accumulate", "--sample-distance", "0.2",
+                "--camera-position", "0", "-4", "0", "--camera-target", "0", "0", "0",
+                "--fov", "45")
+    assert r.returncode == 0, r.stderr
+    vol = rc.datasets.load("shells")
+    cam = rc.Camera.look_at((0, -4, 0), (0, 0, 0), fov=45.0, width=6, height=6)
+    tf = rc.TransferFunction.suggest(vol)  # any table: the row count does not depend on it
+    record = rc.cast_pixel(vol, tf, cam, 2, 3, rc.Settings(sample_distance=0.2))[0]
+    assert record.hit
+    lines = [line for line in r.stdout.splitlines() if line.strip()]
+    assert len(lines) >= len(record.t)   # one row per sample
+
+
+# -- bad input -----------------------------------------------------------------------------
+
+def test_unknown_dataset_is_a_clear_error_without_a_traceback(sandbox):
+    _, _, out = sandbox
+    r = run_cli(sandbox, "render", "--dataset", "no_such_volume", "--size", "4",
+                "--out", out / "x.png")
+    assert r.returncode != 0
+    assert "no_such_volume" in r.stderr
+    assert "Traceback" not in r.stderr
+    assert listing(out) == []
+    assert_nothing_else_written(sandbox)
+
+
+def test_unknown_method_is_rejected(sandbox):
+    _, _, out = sandbox
+    r = run_cli(sandbox, "render", "--dataset", "shells", "--method", "blend", "--size", "4",
+                "--out", out / "x.png")
+    assert r.returncode != 0
+    assert "blend" in r.stderr
+    assert "Traceback" not in r.stderr
+    assert listing(out) == []
+
+
+@pytest.mark.parametrize("value", ["0", "-0.1", "nan"])
+def test_bad_sample_distance_is_a_clear_error(sandbox, value):
+    _, _, out = sandbox
+    r = run_cli(sandbox, "render", "--dataset", "shells", "--sample-distance", value,
+                "--size", "4", "--out", out / "x.png")
+    assert r.returncode != 0
+    assert "sample" in r.stderr and "distance" in r.stderr
+    assert "Traceback" not in r.stderr
+    assert listing(out) == []
+
+
+def test_corrupt_table_file_is_a_clear_error_naming_it(sandbox):
+    _, _, out = sandbox
+    bad = out / "broken.json"
+    bad.write_text("{not json")
+    r = run_cli(sandbox, "render", "--dataset", "shells", "--size", "4", "--tf", bad,
+                "--out", out / "x.png")
+    assert r.returncode != 0
+    assert "broken.json" in r.stderr
+    assert "Traceback" not in r.stderr
+    assert listing(out) == ["broken.json"]
+
+
+def test_pixel_outside_the_image_is_a_clear_error(sandbox):
+    r = run_cli(sandbox, "ray", "--dataset", "shells", "--pixel", "9", "0", "--size", "4")
+    assert r.returncode != 0
+    assert "Traceback" not in r.stderr
