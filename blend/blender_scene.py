@@ -1,0 +1,125 @@
+"""Build the ray casting scene in (background) Blender and render it from a figure camera.
+
+Used by figures.py, make_blend.py and demo.py. Needs ``bpy``; the add-on is
+enabled from this checkout (see _blender.enable_addon).
+"""
+
+from pathlib import Path
+
+import _blender
+
+ENGINES = {"workbench": "BLENDER_WORKBENCH", "cycles": "CYCLES"}
+#: Where the figure camera looks from: beside and above the virtual camera, seeing the
+#: rays leave the pixel screen and cross the grid box.
+FIGURE_VIEW = ((6.2, -6.4, 3.6), (0.0, -1.6, 0.0))
+PROP_NAMES = ("method", "sample_distance", "opacity_cutoff", "density_matching_value",
+              "early_ray_termination", "opacity_correction", "reference_distance",
+              "supersampling", "show_opacity", "hide_no_hit_rays", "screen_width",
+              "screen_height")
+
+
+def eevee_engine(bpy):
+    """Blender 4.2-4.4 call EEVEE 'BLENDER_EEVEE_NEXT'; 5.0 'BLENDER_EEVEE'."""
+    items = bpy.types.RenderSettings.bl_rna.properties["engine"].enum_items.keys()
+    return "BLENDER_EEVEE_NEXT" if "BLENDER_EEVEE_NEXT" in items else "BLENDER_EEVEE"
+
+
+class FigureScene:
+    """One Blender scene holding the ray casting objects and a figure camera."""
+
+    def __init__(self, bpy, engine="workbench", size=480):
+        self.bpy = bpy
+        _blender.enable_addon()
+        self.scene = bpy.context.scene
+        self.size = size
+        self.engine = ENGINES.get(engine) or eevee_engine(bpy)
+        self.view = None
+
+    def configure(self, dataset=None, file_path=None, overrides=None):
+        """Set the scene's ray casting settings; builds the scene the first time."""
+        p = self.scene.raycast
+        ov = dict(overrides or {})
+        if file_path:
+            p.filepath = str(file_path)
+            p.dataset = "FILE"
+        elif dataset:
+            names = {i.identifier for i in p.bl_rna.properties["dataset"].enum_items}
+            p.dataset = dataset if dataset in names else p.dataset
+        if ov.get("tf"):
+            self._set_table(self._presets()[ov["tf"]])
+        for name in PROP_NAMES:
+            if name in ov:
+                setattr(p, name, ov[name])
+        if not any(o.get("raycast_role") == "grid" for o in self.scene.objects):
+            with self.bpy.context.temp_override(scene=self.scene):
+                self.bpy.ops.raycast.setup_scene()
+        else:
+            with self.bpy.context.temp_override(scene=self.scene):
+                self.bpy.ops.raycast.update()
+        if p.last_error:
+            raise RuntimeError(f"the add-on reported: {p.last_error}")
+
+    def _presets(self):
+        import raycast_core as rc
+        return rc.datasets.PRESETS
+
+    def _set_table(self, rows):
+        table = self.scene.raycast.transfer_function
+        table.clear()
+        for d, c in rows:
+            r = table.add()
+            r.density, r.color = d, c
+
+    def _figure_camera(self):
+        bpy = self.bpy
+        if self.view is None:
+            from mathutils import Vector
+            data = bpy.data.cameras.new("Figure Camera")
+            data.lens = 35.0
+            self.view = bpy.data.objects.new("Figure Camera", data)
+            self.scene.collection.objects.link(self.view)
+            (px, py, pz), target = FIGURE_VIEW
+            self.view.location = (px, py, pz)
+            self.view.rotation_euler = (Vector(target) - self.view.location).to_track_quat(
+                "-Z", "Y").to_euler()
+        return self.view
+
+    def render(self, path, dataset=None, file_path=None, overrides=None):
+        """Configure, then render the scene from the figure camera to ``path`` (PNG)."""
+        self.configure(dataset, file_path, overrides)
+        scene = self.scene
+        previous = scene.camera
+        scene.camera = self._figure_camera()
+        r = scene.render
+        r.engine = self.engine
+        r.resolution_x, r.resolution_y = self.size, int(self.size * 0.75)
+        r.resolution_percentage = 100
+        r.film_transparent = False
+        r.image_settings.file_format = "PNG"
+        r.filepath = str(Path(path).resolve())
+        if self.engine == "BLENDER_WORKBENCH":
+            shading = scene.display.shading
+            shading.light = "STUDIO"
+            shading.color_type = "VERTEX"  # the objects' colour attributes
+            shading.show_xray = False
+            scene.display.render_aa = "8"
+        elif self.engine == "CYCLES":
+            scene.cycles.samples = 16
+        world = scene.world or self.bpy.data.worlds.new("Figure World")
+        scene.world = world
+        world.color = (0.05, 0.05, 0.06)
+        scene.view_settings.view_transform = "Standard"
+        try:
+            self.bpy.ops.render.render(write_still=True)
+        finally:
+            scene.camera = previous
+        return path
+
+    def save(self, path):
+        """Save the scene as a .blend (the figure camera removed)."""
+        if self.view is not None:
+            self.bpy.data.objects.remove(self.view)
+            self.view = None
+        self.bpy.ops.wm.save_as_mainfile(filepath=str(Path(path).resolve()), check_existing=False)
+        return path
+
