@@ -1,0 +1,333 @@
+"""From the scene's settings to the core's objects, and from RayRecords to drawable arrays.
+
+Nothing here writes Blender data: :func:`cast_frame` casts the drawn rays and
+:func:`ray_arrays`, :func:`sample_arrays` and :func:`screen_arrays` turn the
+result into the NumPy arrays the scene module writes into the rays, samples and
+pixel screen objects.
+"""
+
+import math
+import os
+from dataclasses import dataclass
+
+import numpy as np
+
+from . import raycast_core as rc
+
+__all__ = ["settings_from_props", "transfer_function_from_props", "camera_from_object",
+           "horizontal_fov", "load_volume", "Frame", "cast_frame", "ray_arrays",
+           "sample_arrays", "screen_arrays", "sample_radius", "ray_radius",
+           "AFTER_LENGTH", "HOLD_SECONDS", "SECTION_BEFORE", "SECTION_INSIDE",
+           "SECTION_AFTER", "SECTION_MISS"]
+
+#: Length of the drawn ray section after the grid (scene units).
+AFTER_LENGTH = 1.0
+#: A looping animation holds the finished picture this long before it restarts.
+HOLD_SECONDS = 1.0
+SECTION_BEFORE, SECTION_INSIDE, SECTION_AFTER, SECTION_MISS = 0, 1, 2, 3
+
+
+# -- settings -------------------------------------------------------------------------------
+def settings_from_props(p):
+    """``rc.Settings`` from ``scene.raycast``."""
+    return rc.Settings(method=p.method, sample_distance=p.sample_distance,
+                       opacity_cutoff=p.opacity_cutoff,
+                       density_matching_value=p.density_matching_value,
+                       early_ray_termination=p.early_ray_termination,
+                       opacity_correction=p.opacity_correction,
+                       reference_distance=p.reference_distance,
+                       background=tuple(p.background), supersampling=p.supersampling)
+
+
+def transfer_function_from_props(p):
+    """``rc.TransferFunction`` from the table ``scene.raycast.transfer_function``."""
+    rows = [(row.density, tuple(row.color)) for row in p.transfer_function]
+    if not rows:
+        raise ValueError("the transfer function table is empty: add at least one row")
+    return rc.TransferFunction(rows)
+
+
+def horizontal_fov(cam_data, width, height):
+    """The core's horizontal field of view (degrees) of a Blender camera for a W x H screen.
+
+    Blender's sensor fit decides which side the sensor size (and so the lens's
+    angle) applies to: AUTO fits the larger side with ``sensor_width``,
+    HORIZONTAL the width with ``sensor_width``, VERTICAL the height with
+    ``sensor_height``. The core always takes the horizontal angle.
+    """
+    if cam_data.type != "PERSP":
+        raise ValueError(f"the virtual camera must be a perspective camera; "
+                         f"{cam_data.name!r} is {cam_data.type.lower()}")
+    if cam_data.shift_x or cam_data.shift_y:
+        raise ValueError(f"the virtual camera {cam_data.name!r} has a lens shift; "
+                         "set Shift X and Y to 0 (ray casting uses a centred pinhole)")
+    fit = cam_data.sensor_fit
+    if fit == "AUTO":
+        fit, sensor = ("HORIZONTAL" if width >= height else "VERTICAL"), cam_data.sensor_width
+    elif fit == "HORIZONTAL":
+        sensor = cam_data.sensor_width
+    else:
+        sensor = cam_data.sensor_height
+    half = sensor / (2.0 * cam_data.lens)
+    if fit == "VERTICAL":
+        half *= width / height
+    return math.degrees(2.0 * math.atan(half))
+
+
+def camera_from_object(obj, width, height):
+    """``rc.Camera`` from a Blender camera object and the pixel screen's resolution."""
+    if obj is None or obj.type != "CAMERA":
+        raise ValueError("the scene has no virtual camera: run Set Up Ray Casting Scene")
+    m = obj.matrix_world
+    rot = np.array(m.to_quaternion().to_matrix(), dtype=np.float64)
+    return rc.Camera(np.array(m.translation, dtype=np.float64), rot,
+                     fov=horizontal_fov(obj.data, width, height), width=width, height=height)
+
+
+_VOLUMES = {}
+
+
+def load_volume(p):
+    """The scene's volume (built-in dataset or file), cached by name or path and file date."""
+    if p.dataset == "FILE":
+        if not p.filepath:
+            raise ValueError("no volume file chosen: set a file path or pick a built-in dataset")
+        import bpy
+        path = os.path.abspath(bpy.path.abspath(p.filepath))
+        try:
+            st = os.stat(path)
+        except OSError:
+            raise FileNotFoundError(f"volume file not found: {path}") from None
+        key = ("file", path, st.st_mtime_ns, st.st_size)
+        loader = lambda: rc.load_volume(path)  # noqa: E731
+    else:
+        key = ("dataset", p.dataset)
+        loader = lambda: rc.datasets.load(p.dataset)  # noqa: E731
+    vol = _VOLUMES.get(key)
+    if vol is None:
+        vol = loader()
+        if len(_VOLUMES) >= 3:  # a few recent volumes; big scans should not pile up
+            _VOLUMES.pop(next(iter(_VOLUMES)))
+        _VOLUMES[key] = vol
+    return vol
+
+
+def clear_cache():
+    _VOLUMES.clear()
+
+
+# -- casting --------------------------------------------------------------------------------
+@dataclass
+class Frame:
+    """The drawn rays of one update and the pixel screen's colours.
+
+    ``records[i]`` is drawn ray i; ``pixel[i]`` its pixel (``row * width + col``)
+    and ``sub[i]`` its sub-ray index (0 for the pixel-centre ray). Rays are in
+    row-major pixel order, a pixel's sub-rays together. ``pixel_colors`` is
+    (H, W, 4): the pixel's final colour (supersampled), alpha = O.
+    """
+
+    records: list
+    pixel: np.ndarray
+    sub: np.ndarray
+    pixel_colors: np.ndarray
+    camera: object
+    volume: object
+    settings: object
+    width: int
+    height: int
+
+    def records_of(self, row, col):
+        """The drawn RayRecords of pixel (row, col): its centre ray, or its sub-rays."""
+        key = row * self.width + col
+        return [r for r, p in zip(self.records, self.pixel) if p == key]
+
+
+def cast_frame(volume, tf, camera, settings, draw_sub_rays=False):
+    """Cast the rays the scene draws and colour the pixel screen.
+
+    With supersampling s > 1 and ``draw_sub_rays``, all s x s sub-rays of each
+    pixel are drawn (and recorded); otherwise one ray per pixel, through its
+    centre. The screen always shows the supersampled pixel colour.
+    """
+    W, H, s = camera.width, camera.height, settings.supersampling
+    if s > 1 and draw_sub_rays:
+        o, d = camera.pixel_rays(s)  # (H, W, s*s, 3)
+        records = rc.cast_rays(volume, tf, o.reshape(-1, 3), d.reshape(-1, 3), settings)
+        colors = np.array([r.color for r in records], np.float32).reshape(H, W, s * s, 4)
+        pixel_colors = colors.mean(axis=2, dtype=np.float32)
+        pixel = np.repeat(np.arange(H * W), s * s)
+        sub = np.tile(np.arange(s * s), H * W)
+    else:
+        centre = settings.replace(supersampling=1) if s > 1 else settings
+        o, d = camera.pixel_rays(1)
+        records = rc.cast_rays(volume, tf, o.reshape(-1, 3), d.reshape(-1, 3), centre)
+        if s > 1:
+            os_, ds = camera.pixel_rays(s)
+            rgba = rc.render_rays(volume, tf, os_.reshape(-1, 3), ds.reshape(-1, 3), settings)
+            pixel_colors = rgba.reshape(H, W, s * s, 4).mean(axis=2, dtype=np.float32)
+        else:
+            pixel_colors = np.array([r.color for r in records], np.float32).reshape(H, W, 4)
+        pixel = np.arange(H * W)
+        sub = np.zeros(H * W, np.int64)
+    return Frame(records=records, pixel=pixel, sub=sub, pixel_colors=pixel_colors,
+                 camera=camera, volume=volume, settings=settings, width=W, height=H)
+
+
+# -- sizes ----------------------------------------------------------------------------------
+def sample_radius(sample_distance):
+    """Sphere radius of a sample: 0.3 x the spacing, so neighbours never touch, at least 0.002."""
+    return max(0.3 * float(sample_distance), 0.002)
+
+
+def ray_radius(sample_distance):
+    """Tube radius of a ray inside the grid: half a sample sphere, within [0.001, 0.01]."""
+    return float(np.clip(0.5 * sample_radius(sample_distance), 0.001, 0.01))
+
+
+# -- arrays for drawing ---------------------------------------------------------------------
+def _screen_t(frame):
+    """Distance along each drawn ray to the pixel screen plane."""
+    fwd = -frame.camera.rotation[:, 2]
+    d = np.array([r.direction for r in frame.records], np.float64).reshape(-1, 3)
+    return d @ fwd
+
+
+def _timing(lengths, speed, sequential):
+    """Start time of each drawn ray and the loop period, in seconds."""
+    durations = np.asarray(lengths, np.float64) / speed
+    if sequential:
+        starts = np.concatenate([[0.0], np.cumsum(durations)[:-1]]) if len(durations) else durations
+        total = float(durations.sum())
+    else:
+        starts = np.zeros_like(durations)
+        total = float(durations.max()) if len(durations) else 0.0
+    return starts, total + HOLD_SECONDS
+
+
+def ray_arrays(frame, screen_distance, show_opacity=False, hide_no_hit=False,
+               speed=1.0, sequential=False, after_length=AFTER_LENGTH):
+    """The rays as 2-point curves, one per section.
+
+    Each hit ray has up to three sections: before the grid (pixel to entry),
+    inside (entry to exit, or to the terminating sample with early ray
+    termination), after (exit onward, ``after_length``; dropped when the ray
+    was cut). A miss is one thin section from the pixel past the grid.
+
+    Returns a dict: ``positions`` (2K, 3); per point (both points of a curve
+    share them): ``color`` (2K, 4), ``radius``, ``start`` (seconds at the
+    section's first point), ``pixel``, ``ray``, ``section``; and per drawn ray
+    ``ray_start`` and ``ray_t0`` (distance from the camera to the screen), the
+    loop ``period`` and ``drawn`` (indices of the drawn rays in ``frame.records``).
+    """
+    recs = frame.records
+    n = len(recs)
+    hit = np.array([r.hit for r in recs], bool)
+    drawn = np.flatnonzero(hit) if hide_no_hit else np.arange(n)
+    o = np.array([r.origin for r in recs], np.float64).reshape(-1, 3)
+    d = np.array([r.direction for r in recs], np.float64).reshape(-1, 3)
+    cos = _screen_t(frame)
+    t0 = screen_distance / np.maximum(cos, 1e-6)
+    t_in = np.array([r.t_in for r in recs], np.float64)
+    t_out = np.array([r.t_out for r in recs], np.float64)
+    t_end = np.array([r.end_t for r in recs], np.float64)
+    cut = t_end < t_out
+    # misses reach as far as the far side of the grid box
+    corners = frame.volume.corners()
+    centre = corners.mean(axis=0)
+    reach = np.linalg.norm(corners - centre, axis=1).max()
+    t_far = np.maximum(((centre - o) * d).sum(axis=1) + reach + after_length, t0 + after_length)
+
+    sec_a = np.stack([t0, t_in, t_out], axis=1)
+    sec_b = np.stack([t_in, t_end, t_out + after_length], axis=1)
+    valid = np.stack([hit & (t_in > t0), hit, hit & ~cut], axis=1)
+    sec_a[~hit, 0] = t0[~hit]
+    sec_b[~hit, 0] = t_far[~hit]
+    valid[~hit, 0] = True
+    kind = np.broadcast_to(np.array([SECTION_BEFORE, SECTION_INSIDE, SECTION_AFTER]), (n, 3)).copy()
+    kind[~hit, 0] = SECTION_MISS
+
+    keep = np.zeros(n, bool)
+    keep[drawn] = True
+    valid &= keep[:, None]
+    lengths = np.where(valid, sec_b, -np.inf).max(axis=1) - t0
+    starts, period = _timing(lengths[drawn], speed, sequential)
+    ray_start = np.zeros(n)
+    ray_start[drawn] = starts
+
+    ray_idx, sec_idx = np.nonzero(valid)  # ray-major, section-minor
+    ta, tb = sec_a[ray_idx, sec_idx], sec_b[ray_idx, sec_idx]
+    pts = np.empty((len(ray_idx), 2, 3), np.float64)
+    pts[:, 0] = o[ray_idx] + ta[:, None] * d[ray_idx]
+    pts[:, 1] = o[ray_idx] + tb[:, None] * d[ray_idx]
+
+    color = np.array([r.color for r in recs], np.float32).reshape(-1, 4)
+    if not show_opacity:
+        color[:, 3] = 1.0
+    color[~hit, 3] = 1.0  # a miss has O = 0: keep it visible, hiding it is hide_no_hit's job
+    r_in = ray_radius(frame.settings.sample_distance)
+    radius = np.choose(kind[ray_idx, sec_idx], [0.6 * r_in, r_in, 0.6 * r_in, 0.4 * r_in])
+    start = ray_start[ray_idx] + (ta - t0[ray_idx]) / speed
+
+    def per_point(a):
+        return np.repeat(a, 2, axis=0)
+
+    return {
+        "positions": pts.reshape(-1, 3),
+        "color": per_point(color[ray_idx]),
+        "radius": per_point(radius).astype(np.float32),
+        "start": per_point(start).astype(np.float32),
+        "pixel": per_point(frame.pixel[ray_idx]).astype(np.int32),
+        "ray": per_point(ray_idx).astype(np.int32),
+        "section": per_point(kind[ray_idx, sec_idx]).astype(np.int32),
+        "ray_start": ray_start, "ray_t0": t0, "period": period, "drawn": drawn,
+    }
+
+
+def sample_arrays(frame, rays, show_opacity=False, speed=1.0):
+    """The samples of the drawn rays as points.
+
+    Returns a dict: ``positions`` (N, 3); per point ``color`` (N, 4: the
+    sample's transfer-function colour, alpha = its opacity with show opacity,
+    else 1), ``radius``, ``start`` (seconds when the ray front reaches it),
+    ``pixel``, ``ray``, ``index`` (sample number in its ray, from 0), ``density``.
+    """
+    recs = frame.records
+    drawn = rays["drawn"]
+    counts = np.array([len(recs[i]) for i in drawn], np.int64)
+    total = int(counts.sum())
+    if total == 0:
+        z = np.zeros(0)
+        return {"positions": np.zeros((0, 3)), "color": np.zeros((0, 4), np.float32),
+                "radius": z.astype(np.float32), "start": z.astype(np.float32),
+                "pixel": z.astype(np.int32), "ray": z.astype(np.int32),
+                "index": z.astype(np.int32), "density": z.astype(np.float32)}
+    take = [recs[i] for i in drawn if len(recs[i])]
+    positions = np.concatenate([r.positions for r in take])
+    color = np.concatenate([r.colors for r in take]).astype(np.float32)
+    color[:, 3] = np.concatenate([r.opacities for r in take]) if show_opacity else 1.0
+    t = np.concatenate([r.t for r in take])
+    ray = np.repeat(drawn, counts)
+    start = rays["ray_start"][ray] + (t - rays["ray_t0"][ray]) / speed
+    index = np.arange(total) - np.repeat(np.cumsum(counts) - counts, counts)
+    return {
+        "positions": positions,
+        "color": color,
+        "radius": np.full(total, sample_radius(frame.settings.sample_distance), np.float32),
+        "start": start.astype(np.float32),
+        "pixel": frame.pixel[ray].astype(np.int32),
+        "ray": ray.astype(np.int32),
+        "index": index.astype(np.int32),
+        "density": np.concatenate([r.densities for r in take]).astype(np.float32),
+    }
+
+
+def screen_arrays(frame, screen_distance):
+    """The pixel screen: quad corners (H+1, W+1, 3) in world space and face colours (H*W, 4)."""
+    cam = frame.camera
+    rows, cols = np.mgrid[0:frame.height + 1, 0:frame.width + 1]
+    x, y = cam.pixel_plane(rows, cols)
+    local = np.stack([x, y, -np.ones_like(x)], axis=-1) * screen_distance
+    corners = local @ cam.rotation.T + cam.position
+    colors = frame.pixel_colors.reshape(-1, 4).copy()
+    return corners, colors

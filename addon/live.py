@@ -1,0 +1,367 @@
+"""Keeping the scene in step: every change recasts the drawn rays and rewrites the geometry.
+
+Settings and table rows call back through their property ``update`` functions;
+moving the grid box or the camera is caught by a persistent
+``depsgraph_update_post`` handler that compares their transforms with the ones
+of the last cast (our own writes change neither, so they never recurse).
+Failures (an unreadable file, an empty table, an orthographic camera) leave the
+geometry as it was and are reported in ``scene.raycast.last_error``.
+"""
+
+import contextlib
+import time
+
+import bpy
+import numpy as np
+from bpy.app.handlers import persistent
+
+from . import compute
+from . import raycast_core as rc
+from . import scene as sc
+from . import volume_object
+
+__all__ = ["update_scene", "setup_scene", "select_pixel", "selected_records", "frame",
+           "settings_changed", "dataset_changed", "selection_changed", "volume_toggled",
+           "apply_recommended_transfer_function", "suspended", "timing", "is_set_up",
+           "register", "unregister"]
+
+_STATES = {}
+_suspend = 0
+_busy = False
+#: Above this many samples the spheres get fewer faces (the viewport stays responsive).
+MANY_SAMPLES = 20000
+
+
+class _State:
+    """What the last successful update of a scene produced."""
+
+    def __init__(self):
+        self.frame = None
+        self.transform_key = None
+        self.good_source = None
+        self.resolution = None
+        self.timing = {}
+
+
+def _state(scene):
+    return _STATES.setdefault(scene.session_uid, _State())
+
+
+@contextlib.contextmanager
+def suspended():
+    """Property writes inside this block do not trigger updates."""
+    global _suspend
+    _suspend += 1
+    try:
+        yield
+    finally:
+        _suspend -= 1
+
+
+def is_set_up(scene):
+    """Whether the scene has the ray casting objects (so changes should recast)."""
+    return any(sc.find_object(scene, r) is not None for r in ("rays", "samples", "screen"))
+
+
+def _transform_key(objs):
+    grid, cam = objs.get("grid"), objs.get("camera")
+    key = []
+    if grid is not None:
+        key.append(tuple(round(v, 9) for row in grid.matrix_world for v in row))
+    if cam is not None:
+        key.append(tuple(round(v, 9) for row in cam.matrix_world for v in row))
+        if cam.type == "CAMERA":
+            d = cam.data
+            key.append((d.type, d.lens, d.sensor_fit, d.sensor_width, d.sensor_height,
+                        d.shift_x, d.shift_y))
+    return tuple(key)
+
+
+def _source(props):
+    return (props.dataset, props.filepath)
+
+
+def _sync_render_aspect(scene, width, height):
+    # the camera's frame in the viewport (and F12) then matches the pixel screen
+    r = scene.render
+    want = max(1, round(r.resolution_x * height / width))
+    if r.resolution_y != want or r.pixel_aspect_x != r.pixel_aspect_y:
+        r.resolution_y = want
+        r.pixel_aspect_x = r.pixel_aspect_y = 1.0
+
+
+def update_scene(scene, raise_errors=False):
+    """Recast the scene's rays with the core and rewrite its geometry in place.
+
+    Returns the :class:`.compute.Frame` cast, or None when the scene is not set
+    up or the update failed (then ``scene.raycast.last_error`` says why and the
+    geometry is unchanged; with ``raise_errors`` the exception propagates).
+    """
+    global _busy
+    if _busy:
+        return None
+    props = scene.raycast
+    objs = {role: sc.find_object(scene, role) for role in sc.ROLES}
+    state = _state(scene)
+    W, H = props.screen_width, props.screen_height
+    _busy = True
+    try:
+        t0 = time.perf_counter()
+        try:
+            vol = compute.load_volume(props)
+            t_load = time.perf_counter()
+            tf = compute.transfer_function_from_props(props)
+            settings = compute.settings_from_props(props)
+            if objs["grid"] is not None:
+                vol.matrix = np.array(objs["grid"].matrix_world, dtype=np.float64)
+            cam = compute.camera_from_object(objs["camera"], W, H)
+            frame = compute.cast_frame(vol, tf, cam, settings, props.draw_sub_rays)
+            t_cast = time.perf_counter()
+            speed = props.animation_speed
+            rays = compute.ray_arrays(frame, props.screen_distance, props.show_opacity,
+                                      props.hide_no_hit_rays, speed, props.animate_sequentially)
+            samples = compute.sample_arrays(frame, rays, props.show_opacity, speed)
+            corners, colors = compute.screen_arrays(frame, props.screen_distance)
+        except (ValueError, OSError, ImportError) as exc:
+            _report(props, exc)
+            state.transform_key = None  # the next transform change must try again
+            if raise_errors:
+                raise
+            return None
+        t_arrays = time.perf_counter()
+        if objs["grid"] is not None:
+            sc.write_grid(objs["grid"], vol.half_extent)
+        if objs["screen"] is not None:
+            sc.write_screen(objs["screen"], corners, colors, H, W)
+        fps = scene.render.fps / scene.render.fps_base
+        anim = {"Animate": bool(props.animate), "Loop": bool(props.loop),
+                "Period": float(rays["period"]), "Start Time": float(scene.frame_start / fps),
+                "Speed": float(speed), "Selected Pixel": _selected_index(props)}
+        if objs["rays"] is not None:
+            sc.write_rays(objs["rays"], rays)
+            sc.set_modifier_inputs(objs["rays"], dict(anim, Anchor=objs["screen"]))
+        if objs["samples"] is not None:
+            sc.write_samples(objs["samples"], samples)
+            subdiv = 2 if len(samples["positions"]) <= MANY_SAMPLES else 1
+            sc.set_modifier_inputs(objs["samples"], dict(anim, Subdivisions=subdiv))
+        t_write = time.perf_counter()
+        if state.resolution != (W, H):
+            _sync_render_aspect(scene, W, H)
+            state.resolution = (W, H)
+        state.frame = frame
+        state.transform_key = _transform_key(objs)
+        state.good_source = _source(props)
+        state.timing = {"load": t_load - t0, "cast": t_cast - t_load,
+                        "arrays": t_arrays - t_cast, "write": t_write - t_arrays,
+                        "total": time.perf_counter() - t0,
+                        "rays": len(frame.records), "samples": len(samples["positions"])}
+        try:
+            volume_object.sync_volume(scene, props.show_volume, vol, tf)
+        except (ValueError, OSError, ImportError) as exc:
+            _report(props, RuntimeError(f"the Volume object could not be made: {exc}"))
+            if raise_errors:
+                raise
+        else:
+            if props.last_error:
+                props.last_error = ""
+        return frame
+    finally:
+        _busy = False
+
+
+def _report(props, exc):
+    msg = str(exc) or type(exc).__name__
+    print(f"Virtual Ray Caster: {msg}")
+    props.last_error = msg
+
+
+def _selected_index(props):
+    r, c = props.selected_row, props.selected_col
+    if 0 <= r < props.screen_height and 0 <= c < props.screen_width:
+        return r * props.screen_width + c
+    return -1
+
+
+def timing(scene):
+    """Seconds spent by the last update: load, cast, arrays, write, total (and counts)."""
+    return dict(_state(scene).timing)
+
+
+def frame(scene):
+    """The last cast :class:`.compute.Frame` of the scene (cast now if there is none)."""
+    f = _state(scene).frame
+    if f is None:
+        f = update_scene(scene)
+    return f
+
+
+def apply_recommended_transfer_function(props, name):
+    """Replace the table with the core's recommended one for dataset ``name``."""
+    rows = rc.datasets.recommended_transfer_function(name)
+    with suspended():
+        props.transfer_function.clear()
+        for density, color in rows:
+            row = props.transfer_function.add()
+            row.density = density
+            row.color = color
+        props.transfer_function_index = 0
+
+
+def setup_scene(scene):
+    """Build the ray casting scene (or complete it) and cast. Returns ``{role: object}``.
+
+    Running it again reuses every object, material and node group. An empty
+    table gets the dataset's recommended transfer function.
+    """
+    props = scene.raycast
+    vol = compute.load_volume(props)  # fails early, before anything is made
+    if not len(props.transfer_function):
+        apply_recommended_transfer_function(
+            props, props.dataset if props.dataset != "FILE" else rc.datasets.names()[0])
+    objs = sc.setup_objects(scene, vol.half_extent)
+    _state(scene).resolution = None
+    update_scene(scene, raise_errors=True)
+    return objs
+
+
+# -- callbacks ------------------------------------------------------------------------------
+def settings_changed(scene):
+    if _suspend or not is_set_up(scene):
+        return
+    update_scene(scene)
+
+
+def volume_toggled(scene):
+    settings_changed(scene)
+
+
+def dataset_changed(scene):
+    """A new dataset or file: load it, load its recommended table, recast; on failure undo."""
+    if _suspend:
+        return
+    props = scene.raycast
+    if props.dataset == "FILE" and not props.filepath:
+        props.last_error = "choose a volume file (File Path) to cast through it"
+        return
+    state = _state(scene)
+    try:
+        compute.load_volume(props)
+    except (ValueError, OSError, ImportError) as exc:
+        _report(props, exc)
+        if state.good_source is not None:
+            with suspended():
+                props.dataset, props.filepath = state.good_source
+        return
+    if props.dataset != "FILE":
+        apply_recommended_transfer_function(props, props.dataset)
+    if is_set_up(scene):
+        update_scene(scene)
+
+
+def selection_changed(scene):
+    if _suspend:
+        return
+    _apply_selection(scene)
+
+
+def _apply_selection(scene):
+    index = _selected_index(scene.raycast)
+    for role in ("rays", "samples"):
+        ob = sc.find_object(scene, role)
+        if ob is not None:
+            sc.set_modifier_inputs(ob, {"Selected Pixel": index})
+
+
+def select_pixel(scene, row, col):
+    """Select pixel (row, col): highlight its ray and return its RayRecords.
+
+    ``row = col = -1`` clears the selection. Raises ``ValueError`` for a pixel
+    outside the screen (the selection is then unchanged).
+    """
+    props = scene.raycast
+    if (row, col) != (-1, -1) and not (0 <= row < props.screen_height
+                                       and 0 <= col < props.screen_width):
+        raise ValueError(f"pixel (row {row}, column {col}) is outside the "
+                         f"{props.screen_height} x {props.screen_width} screen")
+    with suspended():
+        props.selected_row, props.selected_col = row, col
+    _apply_selection(scene)
+    return selected_records(scene)
+
+
+def selected_records(scene):
+    """The RayRecords of the selected pixel (its drawn ray, or its sub-rays); [] if none."""
+    props = scene.raycast
+    if _selected_index(props) < 0:
+        return []
+    f = frame(scene)
+    return f.records_of(props.selected_row, props.selected_col) if f is not None else []
+
+
+# -- handlers -------------------------------------------------------------------------------
+@persistent
+def _on_depsgraph_update(scene, depsgraph):
+    if _suspend or _busy:
+        return
+    moved = False
+    for u in depsgraph.updates:
+        idb = u.id.original if u.id.is_evaluated else u.id
+        if isinstance(idb, bpy.types.Object):
+            if u.is_updated_transform and idb.get("raycast_role") in ("grid", "camera"):
+                moved = True
+                break
+        elif isinstance(idb, bpy.types.Camera):
+            moved = True  # lens or sensor of (maybe) the virtual camera
+            break
+    if not moved:
+        return
+    scene = scene.original if scene.is_evaluated else scene
+    if not hasattr(scene, "raycast") or not is_set_up(scene):
+        return
+    objs = {r: sc.find_object(scene, r) for r in ("grid", "camera")}
+    if _transform_key(objs) != _state(scene).transform_key:
+        update_scene(scene)
+
+
+@persistent
+def _on_load_post(*_args):
+    _STATES.clear()
+    compute.clear_cache()
+    volume_object.clear_cache()
+    # .vdb files live in the session's temp folder: write them again
+    for scene in bpy.data.scenes:
+        if hasattr(scene, "raycast") and scene.raycast.show_volume and is_set_up(scene):
+            update_scene(scene)
+
+
+@persistent
+def _on_undo(*_args):
+    # undo restored older geometry and settings: recast from them when next asked
+    _STATES.clear()
+
+
+_HANDLERS = ((bpy.app.handlers.depsgraph_update_post, _on_depsgraph_update),
+             (bpy.app.handlers.load_post, _on_load_post),
+             (bpy.app.handlers.undo_post, _on_undo),
+             (bpy.app.handlers.redo_post, _on_undo))
+
+
+def _remove_handlers():
+    # by module and name: a reloaded add-on's old functions are other objects
+    for handlers, fn in _HANDLERS:
+        for h in list(handlers):
+            if getattr(h, "__module__", None) == __name__ and h.__name__ == fn.__name__:
+                handlers.remove(h)
+
+
+def register():
+    _remove_handlers()
+    for handlers, fn in _HANDLERS:
+        handlers.append(fn)
+
+
+def unregister():
+    _remove_handlers()
+    _STATES.clear()
+    compute.clear_cache()
+    volume_object.clear_cache()

@@ -1,0 +1,95 @@
+"""Operators ``raycast.*``: set up the scene, select a pixel's ray, recast now.
+
+Each ``execute`` only calls a plain function of :mod:`.live` (testable without
+a window) and turns its errors into reports.
+"""
+
+import bpy
+from bpy.props import IntProperty
+
+from . import live
+
+__all__ = ["RAYCAST_OT_setup_scene", "RAYCAST_OT_select_pixel", "RAYCAST_OT_update", "classes"]
+
+_ERRORS = (ValueError, OSError, ImportError, RuntimeError)
+
+
+def _show_colours_in_solid_mode(context):
+    """Solid mode shows the rays' and samples' colours only in Attribute colour mode."""
+    wm = context.window_manager
+    for window in (wm.windows if wm else ()):
+        for area in window.screen.areas:
+            if area.type == "VIEW_3D":
+                shading = area.spaces.active.shading
+                if shading.type == "SOLID":
+                    shading.color_type = "VERTEX"
+
+
+class RAYCAST_OT_setup_scene(bpy.types.Operator):
+    """Build the ray casting scene: grid box, virtual camera, pixel screen, rays and samples"""
+
+    bl_idname = "raycast.setup_scene"
+    bl_label = "Set Up Ray Casting Scene"
+    bl_options = {"REGISTER", "UNDO"}
+
+    def execute(self, context):
+        try:
+            objs = live.setup_scene(context.scene)
+        except _ERRORS as exc:
+            self.report({"ERROR"}, str(exc))
+            return {"CANCELLED"}
+        _show_colours_in_solid_mode(context)
+        t = live.timing(context.scene)
+        self.report({"INFO"}, f"Ray casting scene ready: {len(objs)} objects, "
+                              f"{t.get('rays', 0)} rays, {t.get('samples', 0)} samples")
+        return {"FINISHED"}
+
+
+class RAYCAST_OT_select_pixel(bpy.types.Operator):
+    """Select a pixel of the screen: its ray is highlighted and its calculation shown"""
+
+    bl_idname = "raycast.select_pixel"
+    bl_label = "Select Pixel"
+    bl_options = {"REGISTER", "UNDO"}
+
+    row: IntProperty(name="Row", description="Pixel row, 0 at the top (-1: clear)",
+                     default=0, min=-1, max=31)
+    col: IntProperty(name="Column", description="Pixel column, 0 at the left (-1: clear)",
+                     default=0, min=-1, max=31)
+
+    def execute(self, context):
+        try:
+            records = live.select_pixel(context.scene, self.row, self.col)
+        except _ERRORS as exc:
+            self.report({"ERROR"}, str(exc))
+            return {"CANCELLED"}
+        if self.row >= 0 and records:
+            r = records[0]
+            what = f"{len(r)} samples" if r.hit else "misses the grid"
+            self.report({"INFO"}, f"Pixel ({self.row}, {self.col}): {what}")
+        return {"FINISHED"}
+
+
+class RAYCAST_OT_update(bpy.types.Operator):
+    """Cast the rays again and redraw the ray casting scene"""
+
+    bl_idname = "raycast.update"
+    bl_label = "Update Rays"
+    bl_options = {"REGISTER"}
+
+    @classmethod
+    def poll(cls, context):
+        return context.scene is not None and live.is_set_up(context.scene)
+
+    def execute(self, context):
+        try:
+            live.update_scene(context.scene, raise_errors=True)
+        except _ERRORS as exc:
+            self.report({"ERROR"}, str(exc))
+            return {"CANCELLED"}
+        t = live.timing(context.scene)
+        self.report({"INFO"}, f"Recast {t['rays']} rays in {1000 * t['total']:.0f} ms")
+        return {"FINISHED"}
+
+
+classes = (RAYCAST_OT_setup_scene, RAYCAST_OT_select_pixel, RAYCAST_OT_update)

@@ -1,0 +1,233 @@
+"""The ray casting scene's objects: found by role, built once, rewritten in place.
+
+Objects live in the collection "Ray Casting" and carry the custom property
+``raycast_role`` (``grid``, ``camera``, ``screen``, ``rays``, ``samples``,
+``volume``); there is one object per role, never one per ray or sample.
+Materials and node groups carry a role too, so running the set-up again reuses
+them instead of making ``.001`` copies.
+"""
+
+import math
+
+import bpy
+import numpy as np
+from mathutils import Matrix, Vector
+
+from . import geometry as geo
+from . import nodes
+
+__all__ = ["COLLECTION_NAME", "ROLES", "find_object", "find_collection", "setup_objects",
+           "write_grid", "write_rays", "write_samples", "write_screen", "set_modifier_inputs",
+           "modifier"]
+
+COLLECTION_NAME = "Ray Casting"
+ROLES = ("grid", "camera", "screen", "rays", "samples", "volume")
+MODIFIER_NAME = "Ray Casting"
+
+
+def find_object(scene, role):
+    """The scene's object with ``raycast_role == role``, or None."""
+    for ob in scene.objects:
+        if ob.get("raycast_role") == role:
+            return ob
+    return None
+
+
+def find_collection(scene):
+    """The scene's "Ray Casting" collection (found by its role, else its name), or None."""
+    stack = list(scene.collection.children)
+    while stack:
+        coll = stack.pop()
+        if coll.get("raycast_role") == "collection":
+            return coll
+        stack.extend(coll.children)
+    for coll in scene.collection.children_recursive:
+        if coll.name == COLLECTION_NAME:
+            return coll
+    return None
+
+
+def _ensure_collection(scene):
+    coll = find_collection(scene)
+    if coll is None:
+        coll = bpy.data.collections.new(COLLECTION_NAME)
+        scene.collection.children.link(coll)
+    coll["raycast_role"] = "collection"
+    return coll
+
+
+def _new_object(coll, name, data, role):
+    ob = bpy.data.objects.new(name, data)
+    ob["raycast_role"] = role
+    coll.objects.link(ob)
+    return ob
+
+
+def modifier(ob):
+    """The object's Ray Casting Geometry Nodes modifier, or None."""
+    for md in ob.modifiers:
+        if md.type == "NODES" and md.name == MODIFIER_NAME:
+            return md
+    return None
+
+
+def _ensure_modifier(ob, group):
+    md = modifier(ob)
+    if md is None:
+        md = ob.modifiers.new(MODIFIER_NAME, "NODES")
+    if md.node_group is not group:
+        md.node_group = group
+    return md
+
+
+def set_modifier_inputs(ob, values):
+    """Set the Ray Casting modifier's inputs by socket name; tag the object only if one changed."""
+    md = modifier(ob)
+    if md is None or md.node_group is None:
+        return False
+    changed = False
+    for item in md.node_group.interface.items_tree:
+        if getattr(item, "item_type", "SOCKET") != "SOCKET" or item.in_out != "INPUT":
+            continue
+        if item.name not in values:
+            continue
+        value = values[item.name]
+        current = md.get(item.identifier)
+        if isinstance(value, float):
+            same = current is not None and abs(float(current) - value) <= 1e-7 * max(1, abs(value))
+        else:
+            same = current == value
+        if not same:
+            md[item.identifier] = value
+            changed = True
+    if changed:
+        ob.update_tag()
+    return changed
+
+
+def _look_at(position, target):
+    direction = Vector(target) - Vector(position)
+    rot = direction.to_track_quat("-Z", "Y")
+    return Matrix.Translation(Vector(position)) @ rot.to_matrix().to_4x4()
+
+
+def setup_objects(scene, half_extent):
+    """Build (or find) one object per role in the "Ray Casting" collection.
+
+    Existing role objects are kept as they are (with the user's transforms);
+    missing ones are made. Returns ``{role: object}`` (without ``volume``,
+    which :mod:`.volume_object` owns).
+    """
+    coll = _ensure_collection(scene)
+    objs = {}
+
+    grid = find_object(scene, "grid")
+    if grid is None:
+        mesh = bpy.data.meshes.new("Grid Box")
+        geo.set_mesh_box(mesh, half_extent)
+        mesh.materials.append(nodes.ensure_material("grid"))
+        grid = _new_object(coll, "Grid Box", mesh, "grid")
+        grid.display_type = "WIRE"  # a see-through box in Solid mode; the material in renders
+        grid.show_wire = True
+    objs["grid"] = grid
+
+    cam = find_object(scene, "camera")
+    if cam is None:
+        data = bpy.data.cameras.new("Virtual Camera")
+        data.sensor_fit = "AUTO"
+        data.lens = data.sensor_width / (2.0 * math.tan(math.radians(45.0) / 2.0))  # 45 deg
+        data.clip_start = 0.01
+        cam = _new_object(coll, "Virtual Camera", data, "camera")
+        cam.matrix_world = _look_at((0.0, -5.0, 1.2), (0.0, 0.0, 0.0))
+    objs["camera"] = cam
+    if scene.camera is None:
+        scene.camera = cam
+
+    screen = find_object(scene, "screen")
+    if screen is None:
+        mesh = bpy.data.meshes.new("Pixel Screen")
+        mesh.materials.append(nodes.ensure_material("screen"))
+        screen = _new_object(coll, "Pixel Screen", mesh, "screen")
+    objs["screen"] = screen
+
+    rays = find_object(scene, "rays")
+    if rays is None:
+        if geo.curves_supported():
+            data = bpy.data.hair_curves.new("Rays")
+        else:  # older builds: the node group turns mesh edges into curves
+            data = bpy.data.meshes.new("Rays")
+        data.materials.append(nodes.ensure_material("rays"))
+        rays = _new_object(coll, "Rays", data, "rays")
+    _ensure_modifier(rays, nodes.ensure_rays_group())
+    set_modifier_inputs(rays, {"Material": nodes.ensure_material("rays"), "Anchor": screen})
+    objs["rays"] = rays
+
+    samples = find_object(scene, "samples")
+    if samples is None:
+        mesh = bpy.data.meshes.new("Samples")
+        mesh.materials.append(nodes.ensure_material("samples"))
+        samples = _new_object(coll, "Samples", mesh, "samples")
+    _ensure_modifier(samples, nodes.ensure_samples_group())
+    set_modifier_inputs(samples, {"Material": nodes.ensure_material("samples")})
+    objs["samples"] = samples
+    return objs
+
+
+# -- writing --------------------------------------------------------------------------------
+def write_grid(ob, half_extent):
+    """Size the grid box to the volume (its matrix_world stays the user's)."""
+    mesh = ob.data
+    h = np.asarray(half_extent, np.float32)
+    if len(mesh.vertices) == 8:
+        cur = geo.read_attribute(mesh, "position")
+        if np.allclose(np.abs(cur), h[None, :], atol=1e-7):
+            return
+    geo.set_mesh_box(mesh, h)
+
+
+def write_rays(ob, arrays):
+    """Rewrite the rays object from :func:`.compute.ray_arrays` (2-point curves)."""
+    k = len(arrays["positions"]) // 2
+    if ob.type == "CURVES":
+        data = geo.resize_curves(ob, np.full(k, 2))
+        geo.write_attribute(data, "position", arrays["positions"], "POINT", "FLOAT_VECTOR")
+    else:
+        data = ob.data
+        if len(data.vertices) != 2 * k or len(data.edges) != k:
+            data.clear_geometry()
+            data.vertices.add(2 * k)
+            data.edges.add(k)
+            data.edges.foreach_set("vertices", np.arange(2 * k, dtype=np.int32))
+        geo.write_attribute(data, "position", arrays["positions"], "POINT", "FLOAT_VECTOR")
+    geo.write_attribute(data, nodes.COLOR_ATTRIBUTE, arrays["color"], "POINT", "FLOAT_COLOR")
+    geo.write_attribute(data, "radius", arrays["radius"], "POINT", "FLOAT")
+    geo.write_attribute(data, "raycast_start", arrays["start"], "POINT", "FLOAT")
+    for name in ("pixel", "ray", "section"):
+        geo.write_attribute(data, "raycast_" + name, arrays[name], "POINT", "INT")
+    if ob.type == "CURVES":
+        data.update_tag()
+    else:
+        geo.set_active_color(data, nodes.COLOR_ATTRIBUTE)
+        data.update()
+
+
+def write_samples(ob, arrays):
+    """Rewrite the samples object (loose vertices) from :func:`.compute.sample_arrays`."""
+    mesh = ob.data
+    geo.set_mesh_points(mesh, arrays["positions"])
+    geo.write_attribute(mesh, nodes.COLOR_ATTRIBUTE, arrays["color"], "POINT", "FLOAT_COLOR")
+    geo.set_active_color(mesh, nodes.COLOR_ATTRIBUTE)
+    for name in ("radius", "start", "density"):
+        geo.write_attribute(mesh, "raycast_" + name, arrays[name], "POINT", "FLOAT")
+    for name in ("pixel", "ray", "index"):
+        geo.write_attribute(mesh, "raycast_" + name, arrays[name], "POINT", "INT")
+    mesh.update()
+
+
+def write_screen(ob, corners, colors, rows, cols):
+    """Rewrite the pixel screen: its quads and each face's pixel colour."""
+    mesh = ob.data
+    geo.set_mesh_grid(mesh, corners, rows, cols)
+    geo.write_attribute(mesh, nodes.COLOR_ATTRIBUTE, colors, "FACE", "FLOAT_COLOR")
+    geo.set_active_color(mesh, nodes.COLOR_ATTRIBUTE)
+    mesh.update()

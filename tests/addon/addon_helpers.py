@@ -1,0 +1,34 @@
+"""Helpers shared by the add-on tests (imported by them; bpy is loaded by conftest)."""
+
+import numpy as np
+
+
+def obj(scene, role):
+    for ob in scene.objects:
+        if ob.get("raycast_role") == role:
+            return ob
+    raise AssertionError(f"no object with raycast_role {role!r}")
+
+
+def attr(data, name):
+    a = data.attributes[name]
+    width = {"FLOAT_VECTOR": 3, "FLOAT_COLOR": 4}.get(a.data_type, 1)
+    field = {"FLOAT_VECTOR": "vector", "FLOAT_COLOR": "color"}.get(a.data_type, "value")
+    dtype = {"INT": np.int32, "BOOLEAN": bool}.get(a.data_type, np.float32)
+    out = np.empty(len(a.data) * width, dtype)
+    a.data.foreach_get(field, out)
+    return out.reshape(-1, width) if width > 1 else out
+
+
+def evaluated(ob):
+    """The evaluated geometry set of an object (keep it alive while using its ``.mesh``)."""
+    import bpy
+    dg = bpy.context.evaluated_depsgraph_get()
+    return ob.evaluated_get(dg).evaluated_geometry()
+
+
+def datablock_counts():
+    import bpy
+    return {name: len(getattr(bpy.data, name)) for name in
+            ("objects", "meshes", "hair_curves", "curves", "node_groups", "materials", "images",
+             "cameras", "collections", "volumes")}

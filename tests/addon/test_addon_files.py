@@ -1,0 +1,126 @@
+"""Files: the .blend keeps every setting, and the optional OpenVDB Volume object."""
+
+import os
+
+import numpy as np
+import pytest
+
+try:
+    import bpy
+except Exception as exc:  # not installed, or its libraries fail to load
+    pytest.skip(f"the add-on tests need Blender's Python module 'bpy' (pip install bpy==5.0.1): "
+                f"{exc}", allow_module_level=True)
+from addon_helpers import attr, datablock_counts, obj  # noqa: E402
+
+CHANGED = {
+    "dataset": "shells", "method": "first", "sample_distance": 0.137,
+    "density_matching_value": 0.42, "opacity_cutoff": 0.8, "show_opacity": True,
+    "early_ray_termination": True, "hide_no_hit_rays": True, "opacity_correction": False,
+    "reference_distance": 0.25, "supersampling": 2, "draw_sub_rays": True,
+    "screen_width": 5, "screen_height": 7, "screen_distance": 0.7,
+    "background": (0.1, 0.2, 0.3), "animate": True, "animate_sequentially": True,
+    "loop": True, "animation_speed": 3.5,
+}
+
+
+def _props(p):
+    out = {k: getattr(p, k) for k in CHANGED}
+    out["background"] = tuple(round(v, 6) for v in out["background"])
+    out["rows"] = [(round(r.density, 6), tuple(round(c, 6) for c in r.color))
+                   for r in p.transfer_function]
+    out["selected"] = (p.selected_row, p.selected_col)
+    return out
+
+
+def test_saved_blend_reloads_with_all_settings(ext, scene, tmp_path):
+    p = scene.raycast
+    for key, value in CHANGED.items():
+        setattr(p, key, value)
+    rows = p.transfer_function
+    rows[0].color = (0.1, 0.9, 0.2, 0.05)
+    extra = rows.add()
+    extra.density, extra.color = 0.33, (0.5, 0.4, 0.3, 0.2)
+    bpy.ops.raycast.select_pixel(row=3, col=2)
+    saved = _props(p)
+    pos = attr(obj(scene, "samples").data, "position").copy()
+    path = str(tmp_path / "raycast.blend")
+    bpy.ops.wm.save_as_mainfile(filepath=path)
+    bpy.ops.wm.read_homefile(use_empty=True)
+    assert not any(ob.get("raycast_role") for ob in bpy.data.objects)
+    bpy.ops.wm.open_mainfile(filepath=path)
+    scene = bpy.context.scene
+    assert _props(scene.raycast) == saved
+    assert {ob.get("raycast_role") for ob in scene.objects} >= {"grid", "camera", "screen",
+                                                               "rays", "samples"}
+    assert np.array_equal(attr(obj(scene, "samples").data, "position"), pos)
+    # still live after loading, and the selection is restored for the calculation panel
+    recs = ext.live.selected_records(scene)
+    assert len(recs) == 4  # 2 x 2 sub-rays drawn
+    scene.raycast.sample_distance = 0.2
+    assert ext.live.frame(scene).settings.sample_distance == pytest.approx(0.2)
+
+
+def test_volume_object_follows_grid_and_table(ext, scene):
+    p = scene.raycast
+    p.dataset = "shells"
+    before = datablock_counts()
+    p.show_volume = True
+    assert p.last_error == ""
+    vol_ob = obj(scene, "volume")
+    grid = obj(scene, "grid")
+    assert vol_ob.type == "VOLUME" and vol_ob.parent is grid
+    assert vol_ob.users_collection[0].name == "Ray Casting"
+    data = vol_ob.data
+    assert os.path.isfile(bpy.path.abspath(data.filepath))
+    data.grids.load()
+    assert "density" in [g.name for g in data.grids]
+    g = data.grids["density"]
+    vol = ext.rc.datasets.load("shells")
+    assert np.allclose(np.array(g.matrix_object), ext.rc.io.vdb_index_to_grid(vol), atol=1e-6)
+    # moving the grid box moves the volume with it
+    grid.location = (0.5, -0.2, 0.3)
+    grid.rotation_euler = (0.3, 0.0, 0.7)
+    bpy.context.view_layer.update()
+    assert np.allclose(np.array(vol_ob.matrix_world), np.array(grid.matrix_world), atol=1e-6)
+    # the material's Color Ramp is the transfer function
+    ramp = data.materials[0].node_tree.nodes["Transfer Function"].color_ramp
+    rows = sorted((r.density, tuple(r.color)) for r in p.transfer_function)
+    assert [round(e.position, 4) for e in ramp.elements] == [round(d, 4) for d, _ in rows]
+    for e, (_, c) in zip(ramp.elements, rows):
+        assert tuple(e.color) == pytest.approx(c, abs=1e-6)
+    p.transfer_function[1].color = (1.0, 0.0, 1.0, 0.5)
+    assert tuple(ramp.elements[1].color) == pytest.approx((1.0, 0.0, 1.0, 0.5))
+    # off hides it; toggling again makes nothing new
+    made = datablock_counts()
+    assert made["volumes"] == before["volumes"] + 1 and made["objects"] == before["objects"] + 1
+    for _ in range(5):
+        p.show_volume = False
+        assert vol_ob.hide_render and vol_ob.hide_viewport
+        p.show_volume = True
+        assert not vol_ob.hide_render
+    assert datablock_counts() == made
+
+
+def test_volume_ramp_resamples_long_tables(ext, scene):
+    p = scene.raycast
+    p.transfer_function.clear()
+    for i in range(40):
+        row = p.transfer_function.add()
+        row.density, row.color = i / 39, (i / 39, 0.5, 1 - i / 39, 0.3)
+    p.show_volume = True
+    ramp = obj(scene, "volume").data.materials[0].node_tree.nodes["Transfer Function"].color_ramp
+    assert len(ramp.elements) == 32
+    assert ramp.elements[0].position == 0.0 and ramp.elements[-1].position == 1.0
+
+
+def test_volume_file_is_written_again_after_reopening(ext, scene, tmp_path):
+    scene.raycast.show_volume = True
+    vdb = bpy.path.abspath(obj(scene, "volume").data.filepath)
+    path = str(tmp_path / "with_volume.blend")
+    bpy.ops.wm.save_as_mainfile(filepath=path)
+    bpy.ops.wm.read_homefile(use_empty=True)
+    os.remove(vdb)  # as after a restart: the .vdb lives in the session's temp folder
+    bpy.ops.wm.open_mainfile(filepath=path)
+    data = obj(bpy.context.scene, "volume").data
+    assert os.path.isfile(bpy.path.abspath(data.filepath))
+    assert data.grids.is_loaded and "density" in [g.name for g in data.grids]

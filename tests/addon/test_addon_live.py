@@ -1,0 +1,287 @@
+"""Live updates: settings, table rows and transforms recast; termination, no-hit rays,
+stable datablocks, bad input, selection and animation."""
+
+import numpy as np
+import pytest
+
+try:
+    import bpy
+except Exception as exc:  # not installed, or its libraries fail to load
+    pytest.skip(f"the add-on tests need Blender's Python module 'bpy' (pip install bpy==5.0.1): "
+                f"{exc}", allow_module_level=True)
+from addon_helpers import attr, datablock_counts, evaluated, obj  # noqa: E402
+from test_addon_scene import core_inputs, curves_by_ray  # noqa: E402
+
+
+def sample_positions(scene):
+    return attr(obj(scene, "samples").data, "position")
+
+
+def test_setting_change_recasts(ext, scene):
+    n0 = len(sample_positions(scene))
+    scene.raycast.sample_distance = 0.05
+    frame = ext.live.frame(scene)
+    pos = np.concatenate([r.positions for r in frame.records if len(r)])
+    assert len(pos) > 1.8 * n0
+    assert np.allclose(sample_positions(scene), pos, atol=1e-5)
+    assert all(r.settings.sample_distance == pytest.approx(0.05) for r in frame.records)
+    scene.raycast.method = "maximum"
+    assert ext.live.frame(scene).settings.method == "maximum"
+    vol, tf, cam, settings = core_inputs(ext, scene)
+    img = ext.rc.render(vol, tf, cam, settings)
+    assert np.allclose(attr(obj(scene, "screen").data, "raycast_color"), img.reshape(-1, 4),
+                       atol=1e-4)  # the test derives the fov from cam.angle
+
+
+def test_table_edit_recolours(ext, scene):
+    rows = scene.raycast.transfer_function
+    assert len(rows) >= 2
+    rows[-1].color = (1.0, 0.0, 0.0, 0.6)  # white -> red
+    frame = ext.live.frame(scene)
+    hits = [r for r in frame.records if r.hit]
+    assert all(r.color[1] == 0 and r.color[2] == 0 for r in hits)
+    assert max(r.color[0] for r in hits) > 0.1
+    col = attr(obj(scene, "samples").data, "raycast_color")
+    assert np.allclose(col[:, 1:3], 0.0)
+    rows[-1].density = 0.5  # moving a key recasts too
+    assert ext.live.frame(scene) is not frame
+    # any number of rows: a third row is used once it is edited
+    row = rows.add()
+    row.density = 0.25
+    row.color = (0.0, 0.0, 1.0, 1.0)
+    vol, tf, cam, settings = core_inputs(ext, scene)
+    assert len(tf) == 3
+    img = ext.rc.render(vol, tf, cam, settings)
+    assert np.allclose(attr(obj(scene, "screen").data, "raycast_color"), img.reshape(-1, 4),
+                       atol=1e-4)  # the test derives the fov from cam.angle
+
+
+@pytest.mark.parametrize("role", ["grid", "camera"])
+def test_moving_grid_or_camera_recasts(ext, scene, role):
+    before = ext.live.frame(scene)
+    ob = obj(scene, role)
+    ob.location.x += 0.4
+    ob.rotation_euler.z += 0.1
+    if role == "grid":
+        ob.scale = (1.2, 0.8, 1.0)
+    bpy.context.view_layer.update()  # depsgraph_update_post runs the recast
+    after = ext.live.frame(scene)
+    assert after is not before
+    vol, tf, cam, settings = core_inputs(ext, scene)
+    assert np.allclose(after.volume.matrix, np.array(obj(scene, "grid").matrix_world))
+    o, d = cam.pixel_rays(1)
+    expect = ext.rc.cast_rays(vol, tf, o.reshape(-1, 3), d.reshape(-1, 3), settings)
+    got = np.concatenate([r.positions for r in after.records if len(r)])
+    assert np.allclose(sample_positions(scene), got, atol=1e-5)
+    assert np.allclose(got, np.concatenate([r.positions for r in expect if len(r)]), atol=1e-5)
+    # no further recast without a change (our own writes do not loop)
+    bpy.context.view_layer.update()
+    assert ext.live.frame(scene) is after
+
+
+def test_early_ray_termination_cuts_rays(ext, scene):
+    p = scene.raycast
+    rows = p.transfer_function
+    rows[-1].color = (1.0, 1.0, 1.0, 1.0)
+    p.opacity_cutoff = 0.5
+    off = ext.live.frame(scene)
+    terminated = [i for i, r in enumerate(off.records) if r.termination_index is not None]
+    assert terminated
+    n_off = len(sample_positions(scene))
+    p.early_ray_termination = True
+    on = ext.live.frame(scene)
+    by_ray = curves_by_ray(obj(scene, "rays"))
+    for i in terminated:
+        rec = on.records[i]
+        assert len(rec) == rec.termination_index + 1 < len(off.records[i])
+        secs = {s[0]: s for s in by_ray[i]}
+        assert 2 not in secs  # no section after the grid
+        end = secs[1][2]
+        assert np.allclose(end, rec.positions[rec.termination_index], atol=1e-5)
+    assert len(sample_positions(scene)) < n_off
+    # rays that never terminate keep their after-grid section
+    for i, rec in enumerate(on.records):
+        if rec.hit and rec.termination_index is None:
+            assert [s[0] for s in by_ray[i]] == [0, 1, 2]
+
+
+def test_hide_no_hit_rays_hides_exactly_the_misses(ext, scene):
+    frame = ext.live.frame(scene)
+    misses = {i for i, r in enumerate(frame.records) if not r.hit}
+    assert misses and len(misses) < len(frame.records)
+    section = attr(obj(scene, "rays").data, "raycast_section")
+    ray = attr(obj(scene, "rays").data, "raycast_ray")
+    assert set(ray[section == 3].tolist()) == misses
+    scene.raycast.hide_no_hit_rays = True
+    ray = attr(obj(scene, "rays").data, "raycast_ray")
+    assert set(ray.tolist()) == set(range(len(frame.records))) - misses
+    assert 3 not in attr(obj(scene, "rays").data, "raycast_section")
+    # misses are thinner than hits
+    scene.raycast.hide_no_hit_rays = False
+    data = obj(scene, "rays").data
+    radius, section = attr(data, "radius"), attr(data, "raycast_section")
+    assert radius[section == 3].max() < radius[section == 1].min()
+
+
+def test_datablock_counts_stable_over_50_updates(ext, scene):
+    p = scene.raycast
+    before = datablock_counts()
+    rng = np.random.default_rng(1)
+    for i in range(50):
+        k = i % 10
+        if k == 0:
+            p.sample_distance = float(rng.uniform(0.02, 0.3))
+        elif k == 1:
+            p.screen_width = int(rng.integers(2, 12))
+        elif k == 2:
+            p.supersampling = int(rng.integers(1, 4))
+            p.draw_sub_rays = bool(rng.integers(0, 2))
+        elif k == 3:
+            p.method = ["accumulate", "average", "maximum", "first"][i % 4]
+        elif k == 4:
+            p.transfer_function[-1].color = tuple(rng.uniform(0, 1, 4))
+        elif k == 5:
+            p.early_ray_termination = not p.early_ray_termination
+        elif k == 6:
+            p.hide_no_hit_rays = not p.hide_no_hit_rays
+        elif k == 7:
+            obj(scene, "grid").location.z = float(rng.uniform(-0.5, 0.5))
+            bpy.context.view_layer.update()
+        elif k == 8:
+            p.show_opacity = not p.show_opacity
+        else:
+            p.dataset = ["buckyball", "shells"][i % 2]
+        bpy.context.view_layer.update()
+    assert datablock_counts() == before
+    assert p.last_error == ""
+
+
+def test_bad_input_leaves_scene_and_table_untouched(ext, scene, tmp_path):
+    p = scene.raycast
+    pos = sample_positions(scene).copy()
+    table = [(r.density, tuple(r.color)) for r in p.transfer_function]
+    bad = tmp_path / "broken_10x10x10_uint8.raw"
+    bad.write_bytes(b"\x00" * 999)  # one byte short
+    p.dataset = "FILE"  # no path yet: nothing happens
+    assert "choose a volume file" in p.last_error
+    p.filepath = str(bad)
+    assert "999" in p.last_error or "size" in p.last_error.lower()
+    # back to the last working source, so the settings say what the scene shows
+    assert (p.dataset, p.filepath) == ("buckyball", "")
+    assert [(r.density, tuple(r.color)) for r in p.transfer_function] == table
+    assert np.array_equal(sample_positions(scene), pos)
+    p.dataset = "buckyball"
+    assert p.last_error == ""
+    # an orthographic camera is refused, the geometry stays
+    obj(scene, "camera").data.type = "ORTHO"
+    bpy.context.view_layer.update()
+    assert "perspective" in p.last_error
+    assert np.array_equal(sample_positions(scene), pos)
+    with pytest.raises(RuntimeError, match="perspective"):
+        bpy.ops.raycast.update()
+    obj(scene, "camera").data.type = "PERSP"
+    bpy.context.view_layer.update()
+    assert p.last_error == ""
+    # an empty table is refused by the update operator with a clear message
+    saved = [(r.density, tuple(r.color)) for r in p.transfer_function]
+    p.transfer_function.clear()
+    with pytest.raises(RuntimeError, match="transfer function table is empty"):
+        bpy.ops.raycast.update()
+    assert np.array_equal(sample_positions(scene), pos)
+    for d, c in saved:
+        row = p.transfer_function.add()
+        row.density, row.color = d, c
+
+
+def test_select_pixel_highlights_its_ray(ext, scene):
+    frame = ext.live.frame(scene)
+    hit = next(i for i, r in enumerate(frame.records) if r.hit and len(r) > 3)
+    row, col = divmod(hit, scene.raycast.screen_width)
+    assert bpy.ops.raycast.select_pixel(row=row, col=col) == {"FINISHED"}
+    assert (scene.raycast.selected_row, scene.raycast.selected_col) == (row, col)
+    recs = ext.live.selected_records(scene)
+    assert len(recs) == 1 and recs[0] is frame.records[hit]
+    # evaluated: the selected ray keeps its colour and is thicker, the others are dimmed
+    rays = obj(scene, "rays")
+    geom = evaluated(rays)
+    mesh = geom.mesh
+    ev_col = attr(mesh, "raycast_color")
+    ev_pix = attr(mesh, "raycast_pixel")
+    rec_col = frame.records[hit].color
+    sel = ev_pix == hit
+    assert np.allclose(ev_col[sel, :3], rec_col[:3], atol=1e-5)
+    others = ev_pix != hit
+    orig = np.array([frame.records[i].color for i in ev_pix[others]])
+    assert np.all(np.abs(ev_col[others, :3] - 0.25) <= np.abs(orig[:, :3] - 0.25) + 1e-6)
+    with pytest.raises(RuntimeError, match="outside"):
+        bpy.ops.raycast.select_pixel(row=40 % 32, col=31)
+    assert (scene.raycast.selected_row, scene.raycast.selected_col) == (row, col)
+    bpy.ops.raycast.select_pixel(row=-1, col=-1)
+    assert ext.live.selected_records(scene) == []
+
+
+def _visible_samples(scene, frame):
+    scene.frame_set(frame)
+    geom = evaluated(obj(scene, "samples"))
+    return 0 if geom.mesh is None else len(geom.mesh.vertices) // 42
+
+
+def _ray_length(scene, frame):
+    scene.frame_set(frame)
+    geom = evaluated(obj(scene, "rays"))
+    return 0.0 if geom.mesh is None else len(geom.mesh.vertices)
+
+
+def test_animation_reveals_samples_over_frames(ext, scene):
+    p = scene.raycast
+    total = len(sample_positions(scene))
+    assert _visible_samples(scene, 1) == total  # not animated: all shown
+    p.animation_speed = 2.0
+    p.animate = True
+    counts = [_visible_samples(scene, f) for f in (1, 40, 50, 60, 70, 200)]
+    assert counts[0] == 0
+    assert counts == sorted(counts) and counts[1] < counts[3] < counts[-1] == total
+    # arrival time = distance along the ray from the pixel / speed
+    mesh = obj(scene, "samples").data
+    start = attr(mesh, "raycast_start")
+    frame = ext.live.frame(scene)
+    rays = ext.compute.ray_arrays(frame, p.screen_distance, speed=2.0)
+    ray = attr(mesh, "raycast_ray")
+    t = np.concatenate([r.t for r in frame.records if len(r)])
+    assert np.allclose(start, (t - rays["ray_t0"][ray]) / 2.0, atol=1e-5)
+
+
+def test_sequential_and_loop(ext, scene):
+    p = scene.raycast
+    p.screen_width = p.screen_height = 3
+    p.animation_speed = 20.0
+    p.animate = True
+    p.animate_sequentially = True
+    curves = obj(scene, "rays").data
+    c_ray, c_start = attr(curves, "raycast_ray"), attr(curves, "raycast_start")
+    # one ray after another: ray i starts when ray i - 1 has reached its end
+    firsts = [c_start[c_ray == i].min() for i in range(9)]
+    assert firsts[0] == 0 and all(b > a + 0.2 for a, b in zip(firsts, firsts[1:]))
+    mesh = obj(scene, "samples").data
+    ray, start = attr(mesh, "raycast_ray"), attr(mesh, "raycast_start")
+    assert len(ray) and start.min() >= firsts[ray.min()]
+    fps = scene.render.fps / scene.render.fps_base
+    period = obj(scene, "samples").modifiers[0][_socket(obj(scene, "samples"), "Period")]
+    assert period == pytest.approx(firsts[-1] + (firsts[-1] - firsts[-2]) + 1.0, rel=0.2)
+    mid = 1 + int(np.median(start) * fps)
+    n_mid = _visible_samples(scene, mid)
+    assert 0 < n_mid < len(ray)
+    end = 1 + int(period * fps) - 2
+    assert _visible_samples(scene, end) == len(ray)
+    assert _visible_samples(scene, end + 1 * int(period * fps)) == len(ray)  # no loop: stays
+    p.loop = True
+    assert _visible_samples(scene, mid + int(round(period * fps))) < len(ray)
+    # the ray front trims the curves as well
+    assert 0 < _ray_length(scene, mid) < _ray_length(scene, end)
+
+
+def _socket(ob, name):
+    for item in ob.modifiers[0].node_group.interface.items_tree:
+        if getattr(item, "in_out", None) == "INPUT" and item.name == name:
+            return item.identifier
+    raise KeyError(name)
