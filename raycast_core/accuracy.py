@@ -1,0 +1,263 @@
+"""Speed against error: ``python -m raycast_core bench accuracy``.
+
+For every dataset, method, option and sample distance, the seconds per frame of
+:func:`raycast_core.render` and its error against the exact reference image of
+:mod:`raycast_core.reference` (RMSE and maximum over the RGB channels of all pixels; for
+``first`` also the mean distance between the core's first-hit sample and the exact
+crossing, over the pixels that both hit). One row per (dataset, method, option,
+sample_distance): an option is a named set of :class:`~raycast_core.settings.Settings`
+changes (:data:`OPTIONS`), so a new setting (pre-integration, hit refinement, exact
+maximum, jitter) is one more entry there and adds its rows. The reference depends only on
+the method, never on the option.
+
+Sizes (full run, ``--size 64``): ``marschner_lobb`` 41^3 float32 and ``shells`` 64^3 float32
+at 64 x 64, ``ct_phantom`` 256^3 uint8 at 48 x 48 (3/4 of ``--size``: its reference is the
+dearest). Camera: the CLI's default view. Transfer functions: the recommended ones of
+``marschner_lobb`` and ``shells``, ``bench speed``'s table for ``ct_phantom``. Density
+matching values (first): 0.5, 0.4 and 0.45. ``--quick`` runs the same table on 41^3, 32^3 and 48^3 volumes at 16 x 16 (12 x 12),
+timing each frame once, for tests.
+
+Writes ``accuracy.csv`` and ``accuracy.png`` (time on x, RMSE on y, log-log, one curve per
+method and option, one panel per dataset) into ``--out`` and prints the table.
+"""
+
+import csv
+import os
+import time
+
+import numpy as np
+
+from .camera import Camera
+from .record import cast_rays
+from .reference import first_hits, reference_render
+from .render import _Rays, render
+from .settings import METHODS, Settings
+
+__all__ = ["SAMPLE_DISTANCES", "OPTIONS", "COLUMNS", "datasets_for", "measure", "run", "main"]
+
+#: Sample distances of the table, coarse to fine.
+SAMPLE_DISTANCES = (0.4, 0.2, 0.1, 0.05, 0.02, 0.01, 0.005)
+
+#: Per method: (option name, Settings changes). "plain" is the method with the defaults.
+OPTIONS = {
+    "accumulate": (("opacity_correction", {"opacity_correction": True}),
+                   ("no_opacity_correction", {"opacity_correction": False})),
+    "average": (("plain", {}),),
+    "maximum": (("plain", {}),),
+    "first": (("plain", {}),),
+}
+
+#: Columns of ``accuracy.csv``.
+COLUMNS = ("dataset", "volume", "image", "method", "option", "sample_distance", "seconds",
+           "samples", "rmse", "max_error", "position_error", "hit_mismatch")
+
+# density matching value per dataset: a level each one crosses cleanly (shells' outer peak
+# is 0.5 exactly, a tangency, so 0.4; the phantom's air-aluminium edge at 0.45)
+_MATCH = {"marschner_lobb": 0.5, "shells": 0.4, "ct_phantom": 0.45}
+
+
+def _table_for(name):
+    """The transfer function of a dataset in the report: its recommended one, except the
+    phantom's, which is clear below 0.45 (average and first would be black): there it is
+    ``bench speed``'s table (air below 0.2 clear)."""
+    from .bench import BENCH_TF
+    from .datasets import recommended
+    from .transfer import TransferFunction
+    return TransferFunction(BENCH_TF) if name == "ct_phantom" else recommended(name)
+
+
+def datasets_for(size=64, quick=False):
+    """The report's datasets: list of (name, load parameters, image size)."""
+    size = int(size)
+    ct_size = max(4, round(size * 0.75))
+    if quick:
+        return [("marschner_lobb", {"size": 41}, size), ("shells", {"size": 32}, size),
+                ("ct_phantom", {"size": 48}, ct_size)]
+    return [("marschner_lobb", {}, size), ("shells", {}, size), ("ct_phantom", {}, ct_size)]
+
+
+def _camera(size):
+    from .cli import DEFAULT_CAMERA_POSITION, DEFAULT_CAMERA_TARGET, DEFAULT_FOV
+    return Camera.look_at(DEFAULT_CAMERA_POSITION, DEFAULT_CAMERA_TARGET, fov=DEFAULT_FOV,
+                          width=size, height=size)
+
+
+def _errors(img, ref):
+    diff = np.asarray(img, np.float64)[..., :3] - ref[..., :3]
+    return float(np.sqrt(np.mean(diff * diff))), float(np.abs(diff).max())
+
+
+def _time_render(volume, tf, camera, settings, repeat):
+    best, img = np.inf, None
+    for _ in range(max(1, repeat)):
+        t0 = time.perf_counter()
+        img = render(volume, tf, camera, settings)
+        best = min(best, time.perf_counter() - t0)
+    return best, img
+
+
+def _first_position_error(volume, tf, origins, directions, exact_pos, exact_found, settings):
+    """Mean distance of the core's first-hit samples to the exact crossings, and the
+    number of rays that hit in one but not the other."""
+    s = settings.replace(early_ray_termination=True)
+    recs = cast_rays(volume, tf, origins, directions, s)
+    core_found = np.array([r.termination_index is not None for r in recs])
+    both = np.flatnonzero(core_found & exact_found)
+    mismatch = int(np.count_nonzero(core_found != exact_found))
+    if not both.size:
+        return float("nan"), mismatch
+    pos = np.array([recs[i].positions[recs[i].termination_index] for i in both])
+    return float(np.linalg.norm(pos - exact_pos[both], axis=1).mean()), mismatch
+
+
+def measure(volume, tf, camera, dataset="", methods=METHODS, sample_distances=SAMPLE_DISTANCES,
+            repeat=3, density_matching_value=0.5, log=None):
+    """The table's rows (dicts with :data:`COLUMNS`) for one volume, camera and table."""
+    rows = []
+    base = Settings(density_matching_value=density_matching_value)
+    o, d = camera.pixel_rays(1)
+    o, d = o.reshape(-1, 3), d.reshape(-1, 3)
+    vol_text = "x".join(map(str, volume.shape)) + f" {volume.dtype}"
+    for method in methods:
+        t0 = time.perf_counter()
+        ref = reference_render(volume, tf, camera, base.replace(method=method))
+        if method == "first":
+            _, found, exact_pos = first_hits(volume, o, d, density_matching_value)
+        if log:
+            log(f"  {dataset} {method}: reference in {time.perf_counter() - t0:.2f} s")
+        for option, changes in OPTIONS[method]:
+            for sd in sample_distances:
+                s = base.replace(method=method, sample_distance=sd, **changes)
+                sec, img = _time_render(volume, tf, camera, s, repeat)
+                rmse, emax = _errors(img, ref)
+                pos_err, mismatch = "", ""
+                if method == "first":
+                    pos_err, mismatch = _first_position_error(volume, tf, o[found], d[found],
+                                                              exact_pos[found], found[found], s)
+                    # rays the reference misses but the core hits
+                    rest = np.flatnonzero(~found)
+                    if rest.size:
+                        img_flat = img.reshape(-1, 4)
+                        ref_flat = ref.reshape(-1, 4)
+                        mismatch += int(np.count_nonzero(
+                            np.abs(img_flat[rest] - ref_flat[rest]).max(axis=1) > 1e-5))
+                samples = int(_Rays(volume, o, d, s).n.sum())
+                rows.append({"dataset": dataset, "volume": vol_text,
+                             "image": f"{camera.width}x{camera.height}", "method": method,
+                             "option": option, "sample_distance": sd, "seconds": sec,
+                             "samples": samples, "rmse": rmse, "max_error": emax,
+                             "position_error": pos_err, "hit_mismatch": mismatch})
+    return rows
+
+
+def run(out="out/bench", size=64, quick=False, datasets=None, methods=METHODS,
+        sample_distances=None, repeat=None, plot=True, log=print):
+    """Measure everything, write ``accuracy.csv`` (and ``accuracy.png``) into ``out``.
+
+    Returns the rows (list of dicts with :data:`COLUMNS`).
+    """
+    from .datasets import load
+    sample_distances = tuple(sample_distances or SAMPLE_DISTANCES)
+    repeat = repeat if repeat is not None else (1 if quick else 3)
+    os.makedirs(out, exist_ok=True)
+    rows = []
+    for name, params, image in datasets_for(size, quick):
+        if datasets and name not in datasets:
+            continue
+        t0 = time.perf_counter()
+        vol = load(name, **params)
+        if log:
+            log(f"{name}: {'x'.join(map(str, vol.shape))} {vol.dtype} built in "
+                f"{time.perf_counter() - t0:.1f} s, image {image}x{image}")
+        rows += measure(vol, _table_for(name), _camera(image), name, methods, sample_distances,
+                        repeat, _MATCH.get(name, 0.5), log)
+    write_csv(rows, os.path.join(out, "accuracy.csv"))
+    if plot and rows:
+        plot_rows(rows, os.path.join(out, "accuracy.png"))
+    return rows
+
+
+def write_csv(rows, path):
+    with open(path, "w", newline="", encoding="utf-8") as f:
+        w = csv.DictWriter(f, fieldnames=COLUMNS)
+        w.writeheader()
+        for r in rows:
+            w.writerow({k: _fmt(r[k]) for k in COLUMNS})
+
+
+def _fmt(v):
+    if isinstance(v, float):
+        return "" if np.isnan(v) else f"{v:.6g}"
+    return v
+
+
+def table_text(rows):
+    """The rows as an aligned text table."""
+    head = (f"{'dataset':<15}{'method':<11}{'option':<22}{'sd':>7}{'s/frame':>9}"
+            f"{'samples':>11}{'rmse':>11}{'max err':>10}{'pos err':>10}{'miss':>6}")
+    lines = [head, "-" * len(head)]
+    for r in rows:
+        pe = r["position_error"]
+        pe = "" if pe == "" or np.isnan(float(pe)) else f"{float(pe):.2e}"
+        lines.append(f"{r['dataset']:<15}{r['method']:<11}{r['option']:<22}"
+                     f"{r['sample_distance']:>7g}{r['seconds']:>9.3f}{r['samples']:>11,d}"
+                     f"{r['rmse']:>11.2e}{r['max_error']:>10.2e}{pe:>10}"
+                     f"{str(r['hit_mismatch']):>6}")
+    return "\n".join(lines)
+
+
+def plot_rows(rows, path):
+    """Speed against error: one panel per dataset, one curve per method and option."""
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    names = list(dict.fromkeys(r["dataset"] for r in rows))
+    fig, axes = plt.subplots(1, len(names), figsize=(6.0 * len(names), 4.6), squeeze=False)
+    floor = 1e-7  # log axes: an error of 0 is drawn at the floor
+    for ax, name in zip(axes[0], names):
+        sub = [r for r in rows if r["dataset"] == name]
+        for method, option in dict.fromkeys((r["method"], r["option"]) for r in sub):
+            cur = sorted((r for r in sub if r["method"] == method and r["option"] == option),
+                         key=lambda r: -r["sample_distance"])
+            x = [max(r["seconds"], 1e-4) for r in cur]
+            y = [max(r["rmse"], floor) for r in cur]
+            label = method if option == "plain" else f"{method} ({option.replace('_', ' ')})"
+            line, = ax.loglog(x, y, "o-", ms=3, label=label)
+            for r, xi, yi in ((cur[0], x[0], y[0]), (cur[-1], x[-1], y[-1])):
+                ax.annotate(f"{r['sample_distance']:g}", (xi, yi), fontsize=7,
+                            color=line.get_color(), xytext=(3, 3), textcoords="offset points")
+        ax.set_title(f"{name} ({sub[0]['volume']}, {sub[0]['image']})", fontsize=9)
+        ax.set_xlabel("seconds per frame")
+        ax.set_ylabel("RMSE of RGB against the exact reference")
+        ax.grid(True, which="both", alpha=0.3)
+        ax.legend(fontsize=7)
+    fig.suptitle("Speed against error (labels: sample distance; errors below 1e-7 drawn at 1e-7)",
+                 fontsize=10)
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+
+
+def main(args=None):
+    """Entry point of ``bench accuracy``.
+
+    ``args``: an argparse namespace with ``out`` (folder, default ``out/bench``), ``size``
+    (image size, default 64; ``ct_phantom`` uses 3/4 of it) and ``quick`` (at most 16 x 16
+    and small volumes); missing attributes take these defaults.
+    """
+    from .bench import machine
+    out = getattr(args, "out", None) or "out/bench"
+    quick = bool(getattr(args, "quick", False))
+    size = getattr(args, "size", None) or 64
+    if quick:
+        size = min(int(size), 16)   # quick is small whatever the image size says
+    t0 = time.perf_counter()
+    print(f"machine: {machine()}")
+    print(f"date:    {time.strftime('%Y-%m-%d')}")
+    rows = run(out=out, size=size, quick=quick, datasets=getattr(args, "datasets", None))
+    print()
+    print(table_text(rows))
+    print()
+    print(f"wrote {os.path.join(out, 'accuracy.csv')} and {os.path.join(out, 'accuracy.png')} "
+          f"in {time.perf_counter() - t0:.1f} s")
+    return 0
