@@ -103,32 +103,42 @@ class _Accumulate(_Method):
 
 
 class _Average(_Method):
-    per_ray = ("total", "count")
+    """The mean density so far, each sample weighted by the length it stands for.
+
+    All segments but a ray's last are ``sample_distance`` long, so this is the
+    plain mean of d_1..d_n except that the short last segment counts for its
+    length: the mean along the chord then converges at second order.
+    """
+
+    per_ray = ("total", "length")
+
     def __init__(self, n_rays, settings, tf):
         super().__init__(n_rays, settings, tf)
         self.total = np.zeros(n_rays, np.float64)
-        self.count = np.zeros(n_rays, np.int64)
+        self.length = np.zeros(n_rays, np.float64)
 
     def step(self, d, lengths, valid, record):
-        dv = np.where(valid, d, np.float32(0.0))
+        w = np.where(valid, lengths, np.float32(0.0)).astype(np.float64)
+        wd = w * d
         rec = None
         if record:
-            running = np.cumsum(dv, axis=1, dtype=np.float64) + self.total[:, None]
-            counts = np.cumsum(valid, axis=1) + self.count[:, None]
-            mean = (running / np.maximum(counts, 1)).astype(np.float32)
+            running = np.cumsum(wd, axis=1) + self.total[:, None]
+            covered = np.cumsum(w, axis=1) + self.length[:, None]
+            mean = (running / np.where(covered > 0, covered, 1.0)).astype(np.float32)
             rec = _premultiplied_record(self.tf, d, mean)
-        self.total = self.total + dv.sum(axis=1, dtype=np.float64)
-        self.count = self.count + valid.sum(axis=1)
+        self.total = self.total + wd.sum(axis=1)
+        self.length = self.length + w.sum(axis=1)
         return np.full(d.shape[0], -1), rec
 
     def final(self):
-        mean = (self.total / np.maximum(self.count, 1)).astype(np.float32)
+        mean = (self.total / np.where(self.length > 0, self.length, 1.0)).astype(np.float32)
         c = self.tf.premultiplied(mean)
         return c[:, :3], c[:, 3]
 
 
 class _Maximum(_Method):
     per_ray = ("peak",)
+
     def __init__(self, n_rays, settings, tf):
         super().__init__(n_rays, settings, tf)
         self.peak = np.zeros(n_rays, np.float32)
@@ -310,7 +320,9 @@ FORMULAS = {
     "accumulate": ("C_n = C_(n-1) + (1 - O_(n-1)) * o_n * c_n\n"
                    "O_n = O_(n-1) + (1 - O_(n-1)) * o_n\n"
                    "T = O_n >= X"),
-    "average": ("C_n, O_n = f((d_1 + ... + d_n) / n)"),
+    "average": ("C_n, O_n = f((l_1 d_1 + ... + l_n d_n) / (l_1 + ... + l_n))\n"
+                "(l_i: the length sample i stands for; all equal but a ray's last,\n"
+                " so this is the mean (d_1 + ... + d_n) / n until the last sample)"),
     "maximum": ("C_n, O_n = f(max(d_1, ..., d_n))"),
     "first": ("C_n, O_n = f(Y) if some d_i >= Y with i <= n, else f(0)\n"
               "T = d_n >= Y (the first sample at or past the matching value)"),
