@@ -224,10 +224,17 @@ def write_samples(ob, arrays):
     mesh.update()
 
 
+#: The pixel screen's colours per face corner, for the viewport's Attribute colour mode.
+SCREEN_CORNER_COLOR = "raycast_pixel_color"
+
+
 def write_screen(ob, corners, colors, rows, cols):
     """Rewrite the pixel screen: its quads and each face's pixel colour."""
     mesh = ob.data
     geo.set_mesh_grid(mesh, corners, rows, cols)
     geo.write_attribute(mesh, nodes.COLOR_ATTRIBUTE, colors, "FACE", "FLOAT_COLOR")
-    geo.set_active_color(mesh, nodes.COLOR_ATTRIBUTE)
+    # Solid mode and Workbench show only point or corner colours: the same colours per corner
+    corner = np.repeat(np.asarray(colors, np.float32).reshape(-1, 4), 4, axis=0)
+    geo.write_attribute(mesh, SCREEN_CORNER_COLOR, corner, "CORNER", "FLOAT_COLOR")
+    geo.set_active_color(mesh, SCREEN_CORNER_COLOR)
     mesh.update()

@@ -11,7 +11,7 @@ import _blender
 ENGINES = {"workbench": "BLENDER_WORKBENCH", "cycles": "CYCLES"}
 #: Where the figure camera looks from: beside and above the virtual camera, seeing the
 #: rays leave the pixel screen and cross the grid box.
-FIGURE_VIEW = ((6.2, -6.4, 3.6), (0.0, -1.6, 0.0))
+FIGURE_VIEW = ((4.6, -6.2, 2.8), (0.0, -1.9, 0.0))
 PROP_NAMES = ("method", "sample_distance", "opacity_cutoff", "density_matching_value",
               "early_ray_termination", "opacity_correction", "reference_distance",
               "supersampling", "show_opacity", "hide_no_hit_rays", "screen_width",
@@ -30,6 +30,8 @@ class FigureScene:
     def __init__(self, bpy, engine="workbench", size=480):
         self.bpy = bpy
         _blender.enable_addon()
+        # a scene of its own: the start-up file's cube, light and camera would be in view
+        bpy.ops.wm.read_homefile(use_empty=True)
         self.scene = bpy.context.scene
         self.size = size
         self.engine = ENGINES.get(engine) or eevee_engine(bpy)
@@ -44,7 +46,14 @@ class FigureScene:
             p.dataset = "FILE"
         elif dataset:
             names = {i.identifier for i in p.bl_rna.properties["dataset"].enum_items}
-            p.dataset = dataset if dataset in names else p.dataset
+            local = {v.name: v.path for v in self._local()}
+            if dataset in names:
+                p.dataset = dataset
+            elif dataset in local:  # a real volume found locally: open its file
+                p.filepath = str(local[dataset])
+                p.dataset = "FILE"
+            else:
+                raise ValueError(f"unknown dataset {dataset!r}; one of {', '.join(sorted(names))}")
         if ov.get("tf"):
             self._set_table(self._presets()[ov["tf"]])
         for name in PROP_NAMES:
@@ -58,6 +67,10 @@ class FigureScene:
                 self.bpy.ops.raycast.update()
         if p.last_error:
             raise RuntimeError(f"the add-on reported: {p.last_error}")
+
+    def _local(self):
+        import raycast_core as rc
+        return rc.datasets.local_volumes()
 
     def _presets(self):
         import raycast_core as rc
@@ -105,6 +118,15 @@ class FigureScene:
             scene.display.render_aa = "8"
         elif self.engine == "CYCLES":
             scene.cycles.samples = 16
+        # the grid box as its edges, so the rays and samples inside show (removed after)
+        grid = next(o for o in scene.objects if o.get("raycast_role") == "grid")
+        wire = grid.modifiers.new("Figure Wireframe", "WIREFRAME")
+        wire.thickness = 0.02
+        display = grid.display_type
+        grid.display_type = "SOLID"
+        edge_color = grid.data.color_attributes.new("Figure Edges", "FLOAT_COLOR", "POINT")
+        edge_color.data.foreach_set("color", [0.85] * (4 * len(grid.data.vertices)))
+        grid.data.color_attributes.active_color = edge_color
         world = scene.world or self.bpy.data.worlds.new("Figure World")
         scene.world = world
         world.color = (0.05, 0.05, 0.06)
@@ -113,6 +135,9 @@ class FigureScene:
             self.bpy.ops.render.render(write_still=True)
         finally:
             scene.camera = previous
+            grid.modifiers.remove(wire)
+            grid.display_type = display
+            grid.data.color_attributes.remove(edge_color)
         return path
 
     def save(self, path):
