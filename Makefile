@@ -17,7 +17,7 @@ $(STAMP): requirements.lock pyproject.toml
 	@touch $(STAMP)
 
 demo: $(STAMP)
-	$(PY) -m raycast_core demo --out out
+	$(PY) blend/demo.py --out out
 
 test: $(STAMP)
 	$(PY) -m pytest -q
@@ -27,3 +27,13 @@ bench: $(STAMP)
 
 clean:
 	rm -rf $(VENV) out dist .pytest_cache
+
+# The extension zip (dist/virtual_ray_caster-<version>.zip), validated by Blender's validator.
+# The real-GUI test (as root): Blender 4.3 + Xvfb in a Debian 13 chroot, see tools/ui/README.md.
+.PHONY: extension test-ui
+
+extension: $(STAMP)
+	$(PY) tools/build_extension.py
+
+test-ui: $(STAMP)
+	bash tools/ui/run.sh
