@@ -1,0 +1,189 @@
+"""The extension zip: built like `make extension`, validated, then installed in a fresh bpy.
+
+The install round trip runs in a subprocess (``python -c``) so it gets its own, fresh bpy
+session with its own user folders, apart from the add-on tests' shared session. It installs
+the zip through Blender's extension API (``extensions.package_install_files`` into the
+``user_default`` repository, enabled on install), runs the set-up operator, disables and
+uninstalls the extension, and checks nothing is left behind.
+"""
+
+import importlib.util
+import json
+import os
+import subprocess
+import sys
+import zipfile
+from pathlib import Path
+
+import pytest
+
+REPO = Path(__file__).resolve().parents[1]
+PKG_ID = "virtual_ray_caster"
+MODULE = f"bl_ext.user_default.{PKG_ID}"
+
+
+def _build_module():
+    spec = importlib.util.spec_from_file_location("build_extension",
+                                                  REPO / "tools" / "build_extension.py")
+    mod = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(mod)
+    return mod
+
+
+build = _build_module()
+
+
+@pytest.fixture(scope="module")
+def zip_path(tmp_path_factory):
+    out = tmp_path_factory.mktemp("dist")
+    return build.build_zip(out, blender_ext=build.find_blender_ext())
+
+
+def test_zip_name_and_contents(zip_path):
+    m = build.manifest()
+    assert zip_path.name == f"{m['id']}-{m['version']}.zip" == f"{PKG_ID}-{m['version']}.zip"
+    names = build.check_contents(zip_path)
+    addon_files = {p.name for p in (REPO / "addon").iterdir()
+                   if p.is_file() and p.suffix in (".py", ".toml")}
+    assert addon_files <= set(names)
+    assert not [n for n in names if "__pycache__" in n or n.endswith(".pyc")
+                or n.split("/")[0] == "tests"]
+    with zipfile.ZipFile(zip_path) as z:
+        assert z.read("raycast_core/__init__.py") == (REPO / "raycast_core/__init__.py").read_bytes()
+
+
+def test_check_contents_rejects_a_bad_zip(tmp_path):
+    bad = tmp_path / "bad.zip"
+    with zipfile.ZipFile(bad, "w") as z:
+        z.writestr("blender_manifest.toml", "")
+        z.writestr("__init__.py", "")
+        z.writestr("__pycache__/x.cpython-311.pyc", "")
+    with pytest.raises(build.BuildError, match="raycast_core/__init__.py"):
+        build.check_contents(bad)
+
+
+def test_blender_validator_accepts_the_zip(zip_path):
+    bext = build.find_blender_ext()
+    if bext is None:
+        pytest.skip("blender_ext.py not found: the bpy wheel (bpy==5.0.1) is not installed")
+    results = build.validate(zip_path, bext)
+    assert results and "Success" in results[0][1]
+
+
+def test_blender_validator_rejects_a_bad_manifest(tmp_path):
+    bext = build.find_blender_ext()
+    if bext is None:
+        pytest.skip("blender_ext.py not found: the bpy wheel (bpy==5.0.1) is not installed")
+    bad = tmp_path / "bad.zip"
+    text = (REPO / "addon/blender_manifest.toml").read_text()
+    with zipfile.ZipFile(bad, "w") as z:
+        z.writestr("blender_manifest.toml", text.replace('id = "virtual_ray_caster"', 'id = "a b"'))
+        z.writestr("__init__.py", "")
+    with pytest.raises(build.BuildError, match="(?s)blender_ext.py validate.*id"):
+        build.validate(bad, bext)
+
+
+# Runs in a fresh bpy (python -c); prints one JSON line prefixed with RESULT.
+ROUND_TRIP = r'''
+import json, os, sys, traceback
+out = {"steps": []}
+def done(**kw):
+    out.update(kw)
+    print("RESULT " + json.dumps(out), flush=True)
+    sys.exit(0)
+try:
+    import bpy, addon_utils
+except Exception as exc:
+    done(skip=f"bpy cannot be imported: {exc!r}")
+zpath, pkg_id, module = sys.argv[1:4]
+prefs = bpy.context.preferences
+repo = next(r for r in prefs.extensions.repos if r.module == "user_default")
+repo_index = list(prefs.extensions.repos).index(repo)
+pkg_dir = os.path.join(repo.directory, pkg_id)
+
+def state():
+    return {
+        "enabled": module in prefs.addons,
+        "loaded": module in sys.modules,
+        "pkg_dir": os.path.isdir(pkg_dir),
+        "scene_prop": hasattr(bpy.types.Scene, "raycast"),
+        "ops": sorted(n for n in dir(bpy.types) if n.startswith("RAYCAST_")),
+        "ops_module": hasattr(bpy.ops, "raycast") and sorted(dir(bpy.ops.raycast)),
+        "handlers": sorted(f"{name}:{h.__module__}.{h.__name__}"
+                           for name in dir(bpy.app.handlers) if not name.startswith("_")
+                           for h in (getattr(bpy.app.handlers, name)
+                                     if isinstance(getattr(bpy.app.handlers, name), list) else ())
+                           if getattr(h, "__module__", "").startswith(module)),
+    }
+
+try:
+    out["before"] = state()
+    r = bpy.ops.extensions.package_install_files(filepath=zpath, repo="user_default",
+                                                 enable_on_install=True)
+    out["install"] = sorted(r)
+    out["installed"] = state()
+    out["files"] = sorted(os.listdir(pkg_dir)) if os.path.isdir(pkg_dir) else []
+    mod = sys.modules.get(module)
+    out["module_file"] = getattr(mod, "__file__", None)
+    if hasattr(bpy.ops, "raycast") and "setup_scene" in dir(bpy.ops.raycast):
+        bpy.ops.wm.read_homefile(use_empty=True)
+        out["setup"] = sorted(bpy.ops.raycast.setup_scene())
+        sc = bpy.context.scene
+        out["roles"] = sorted({ob.get("raycast_role") for ob in sc.objects
+                               if ob.get("raycast_role")})
+        out["core_module"] = sys.modules[module].__name__ + ".raycast_core" in sys.modules
+    out["disabled_ret"] = repr(addon_utils.disable(module, default_set=True))
+    out["disabled"] = state()
+    r = bpy.ops.extensions.package_uninstall(repo_index=repo_index, pkg_id=pkg_id)
+    out["uninstall"] = sorted(r)
+    out["after"] = state()
+    out["repo_left"] = sorted(os.listdir(repo.directory)) if os.path.isdir(repo.directory) else []
+except Exception:
+    out["error"] = traceback.format_exc()
+done()
+'''
+
+
+def test_install_setup_disable_remove_leaves_nothing(zip_path, tmp_path):
+    if importlib.util.find_spec("bpy") is None:
+        pytest.skip("needs Blender's Python module 'bpy' (pip install bpy==5.0.1)")
+    home = tmp_path / "home"
+    home.mkdir()
+    # a fresh user profile: nothing of the developer's Blender preferences is read or written
+    env = dict(os.environ, HOME=str(home), BLENDER_USER_RESOURCES=str(home / "blender"),
+               PYTHONDONTWRITEBYTECODE="1")
+    proc = subprocess.run([sys.executable, "-c", ROUND_TRIP, str(zip_path), PKG_ID, MODULE],
+                          capture_output=True, text=True, timeout=300, env=env, cwd=tmp_path)
+    lines = [ln for ln in proc.stdout.splitlines() if ln.startswith("RESULT ")]
+    assert proc.returncode == 0 and lines, (proc.returncode, proc.stdout[-3000:],
+                                            proc.stderr[-3000:])
+    r = json.loads(lines[-1][len("RESULT "):])
+    if "skip" in r:
+        pytest.skip(r["skip"])
+    assert "error" not in r, r["error"] + "\n" + proc.stderr[-3000:]
+
+    assert not r["before"]["enabled"] and not r["before"]["pkg_dir"]
+    assert not r["before"]["scene_prop"]
+
+    assert r["install"] == ["FINISHED"]
+    inst = r["installed"]
+    assert inst["enabled"] and inst["loaded"] and inst["pkg_dir"] and inst["scene_prop"], (
+        inst, proc.stderr[-3000:])
+    assert "RAYCAST_OT_setup_scene" in inst["ops"]
+    assert "blender_manifest.toml" in r["files"] and "raycast_core" in r["files"]
+    assert Path(r["module_file"]).parent.name == PKG_ID
+
+    if "setup" in r:   # the add-on provides the set-up operator
+        assert r["setup"] == ["FINISHED"]
+        assert {"grid", "camera", "screen"} <= set(r["roles"]), r["roles"]
+        assert r["core_module"]
+
+    for key in ("disabled", "after"):
+        s = r[key]
+        assert not s["enabled"], (key, s)
+        assert not s["scene_prop"], (key, s)
+        assert not s["ops"] and not s["ops_module"], (key, s)
+        assert not s["handlers"], (key, s)
+    assert r["uninstall"] == ["FINISHED"]
+    assert not r["after"]["pkg_dir"], r
+    assert PKG_ID not in r["repo_left"], r["repo_left"]

@@ -1,0 +1,191 @@
+"""Build and validate the Blender extension zip: ``dist/virtual_ray_caster-<version>.zip``.
+
+    python tools/build_extension.py [--out-dir dist] [--no-validate] [--blender PATH]
+
+1. Assembles the package (``addon/`` plus a real copy of ``raycast_core/``, the add-on imports it
+   as ``from . import raycast_core``) with ``blend/assemble_extension.py``.
+2. Zips it with Blender's own packager (``blender_ext.py build``, shipped in the ``bpy`` wheel),
+   which applies the manifest's ``[build] paths_exclude_pattern``. Without the bpy wheel it
+   zips the folder itself, with the same exclusions.
+3. Checks the zip: manifest at the root, ``__init__.py``, ``raycast_core/__init__.py``, no
+   ``__pycache__``, ``*.pyc`` or ``tests/`` inside.
+4. Validates it with ``blender_ext.py validate <zip>`` and, when a ``blender`` binary is on
+   PATH (or ``--blender`` / ``$BLENDER`` is given), ``blender --command extension validate <zip>``.
+
+Any failure exits non-zero and prints the validator's own message. Prints the zip's path last.
+"""
+
+import argparse
+import os
+import shutil
+import subprocess
+import sys
+import tempfile
+import time
+import tomllib
+import zipfile
+from pathlib import Path
+
+REPO = Path(__file__).resolve().parents[1]
+PACKAGE = "virtual_ray_caster"
+_IGNORE = shutil.ignore_patterns("__pycache__", "*.pyc", "tests", ".pytest_cache")
+_FORBIDDEN_PARTS = {"__pycache__", "tests", ".pytest_cache", ".git"}
+
+
+class BuildError(RuntimeError):
+    pass
+
+
+def manifest(repo=REPO):
+    return tomllib.loads((Path(repo) / "addon" / "blender_manifest.toml").read_text())
+
+
+def zip_name(repo=REPO):
+    m = manifest(repo)
+    return f"{m['id']}-{m['version']}.zip"
+
+
+def assemble(dest, repo=REPO):
+    """The package folder ``dest/virtual_ray_caster`` (add-on files + raycast_core/)."""
+    sys.path.insert(0, str(Path(repo) / "blend"))
+    try:
+        from assemble_extension import assemble as _assemble
+    except ImportError:  # the shared helper is missing: same copy, done here
+        _assemble = None
+    finally:
+        sys.path.pop(0)
+    if _assemble is not None:
+        return Path(_assemble(dest, repo=repo))
+    pkg = Path(dest) / PACKAGE
+    shutil.copytree(Path(repo) / "addon", pkg, ignore=_IGNORE)
+    shutil.copytree(Path(repo) / "raycast_core", pkg / "raycast_core", ignore=_IGNORE)
+    return pkg
+
+
+def find_blender_ext():
+    """Path of blender_ext.py from the bpy wheel (found without importing bpy), or None."""
+    env = os.environ.get("BLENDER_EXT")
+    if env:
+        return Path(env)
+    import importlib.util
+    spec = importlib.util.find_spec("bpy")
+    roots = []
+    if spec is not None and spec.submodule_search_locations:
+        roots += [Path(p) for p in spec.submodule_search_locations]
+    roots += [Path(p) / "bpy" for p in sys.path if p]
+    for root in roots:
+        if root.is_dir():
+            hits = sorted(root.glob("*/scripts/addons_core/bl_pkg/cli/blender_ext.py"))
+            if hits:
+                return hits[-1]
+    return None
+
+
+def _run(cmd, what):
+    proc = subprocess.run(cmd, capture_output=True, text=True)
+    out = (proc.stdout + proc.stderr).strip()
+    if proc.returncode != 0 or "FATAL_ERROR" in out or "Traceback (most recent call last)" in out:
+        raise BuildError(f"{what} failed (exit {proc.returncode}):\n  $ {' '.join(map(str, cmd))}\n"
+                         + "\n".join("  | " + line for line in out.splitlines()))
+    return out
+
+
+def _zip_self(pkg, zpath):
+    with zipfile.ZipFile(zpath, "w", zipfile.ZIP_DEFLATED) as z:
+        for f in sorted(pkg.rglob("*")):
+            rel = f.relative_to(pkg)
+            if f.is_file() and not (_FORBIDDEN_PARTS & set(rel.parts)) and f.suffix != ".pyc":
+                z.write(f, rel.as_posix())
+
+
+def build_zip(out_dir, repo=REPO, blender_ext=None):
+    """Build the zip into ``out_dir``; returns its path."""
+    out_dir = Path(out_dir)
+    out_dir.mkdir(parents=True, exist_ok=True)
+    zpath = out_dir / zip_name(repo)
+    if zpath.exists():
+        zpath.unlink()
+    with tempfile.TemporaryDirectory(prefix="vrc_ext_") as tmp:
+        pkg = assemble(tmp, repo)
+        if blender_ext is not None:
+            _run([sys.executable, str(blender_ext), "build", "--source-dir", str(pkg),
+                  "--output-filepath", str(zpath)], "blender_ext.py build")
+        else:
+            _zip_self(pkg, zpath)
+    if not zpath.is_file():
+        raise BuildError(f"no zip written at {zpath}")
+    return zpath
+
+
+def check_contents(zpath):
+    """Structural checks of the zip; returns its member names."""
+    with zipfile.ZipFile(zpath) as z:
+        bad = z.testzip()
+        if bad:
+            raise BuildError(f"{zpath}: corrupt member {bad}")
+        names = z.namelist()
+    problems = []
+    for need in ("blender_manifest.toml", "__init__.py", "raycast_core/__init__.py"):
+        if need not in names:
+            problems.append(f"missing {need} at the zip's root")
+    for n in names:
+        parts = set(n.split("/"))
+        if parts & _FORBIDDEN_PARTS or n.endswith(".pyc"):
+            problems.append(f"should not be packaged: {n}")
+    for src in sorted((REPO / "raycast_core").glob("*.py")):
+        if f"raycast_core/{src.name}" not in names:
+            problems.append(f"core module not packaged: raycast_core/{src.name}")
+    if problems:
+        raise BuildError(f"{zpath}:\n  " + "\n  ".join(problems))
+    return names
+
+
+def validate(zpath, blender_ext=None, blender=None):
+    """Run the available validators; returns a list of (validator, output)."""
+    done = []
+    if blender_ext is not None:
+        out = _run([sys.executable, str(blender_ext), "validate", str(zpath)],
+                   "blender_ext.py validate")
+        done.append(("blender_ext.py validate", out))
+    if blender:
+        out = _run([blender, "--factory-startup", "--command", "extension", "validate", str(zpath)],
+                   "blender --command extension validate")
+        done.append((f"{blender} --command extension validate", out))
+    return done
+
+
+def main(argv=None):
+    p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    p.add_argument("--out-dir", default=str(REPO / "dist"), help="where the zip goes (dist/)")
+    p.add_argument("--no-validate", action="store_true", help="skip the validators")
+    p.add_argument("--blender", default=os.environ.get("BLENDER") or shutil.which("blender"),
+                   help="a Blender binary for `--command extension validate` (default: on PATH)")
+    a = p.parse_args(argv)
+    t0 = time.time()
+    try:
+        bext = find_blender_ext()
+        if bext is None:
+            print("note: blender_ext.py not found (bpy wheel not installed): zipping without it",
+                  file=sys.stderr)
+        zpath = build_zip(a.out_dir, blender_ext=bext)
+        names = check_contents(zpath)
+        print(f"built {zpath} ({len(names)} files, {zpath.stat().st_size / 1024:.0f} KiB)")
+        if not a.no_validate:
+            results = validate(zpath, bext, a.blender)
+            if not results:
+                raise BuildError("no validator available: install the bpy wheel "
+                                 "(pip install bpy==5.0.1) or put a blender binary on PATH")
+            for what, out in results:
+                print(f"valid: {what}: {out.splitlines()[-1] if out else 'ok'}")
+            if not a.blender:
+                print("note: no `blender` on PATH: skipped `blender --command extension validate`")
+    except BuildError as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return 1
+    print(f"done in {time.time() - t0:.1f} s")
+    print(zpath)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,844 @@
+"""The real-GUI test's driver: runs inside a real Blender window (Xvfb), step by step on timers.
+
+    blender --python tools/ui/drive.py -- --out DIR --ipc DIR --module bl_ext.user_default.virtual_ray_caster
+            [--big-file PATH] [--delay 2]
+
+Started by tools/ui/host.py (see tools/ui/README.md). The steps are the table ``STEPS`` below:
+each names what it needs from the add-on (an operator, the sidebar tab, a preview image, ...).
+A step whose needs are not there (yet) is SKIPPED with the reason logged; a step that is there
+and fails is FAILED with its traceback, and the run fails. Steps that need the real mouse or
+keyboard ask the host for xdotool actions through files in --ipc and wait for the answer.
+
+Writes DIR/result.json (steps, screenshots, errors) and screenshots to DIR/shots/, then quits.
+"""
+
+import json
+import math
+import os
+import sys
+import time
+import traceback
+
+import bpy
+
+T0 = time.time()
+CATEGORY = "Ray Casting"          # the sidebar tab
+PANEL_ORDER = ["Voxel Grid", "Ray Casting", "Transfer Function", "Render", "Ray Calculation",
+               "Animation", "Tutorial"]      # issue 4's order (checked when all are there)
+
+# ---------------------------------------------------------------- the steps (data)
+# needs: ("operator", id) | ("any_operator", [ids]) | ("category",) | ("role", role) |
+#        ("preview_image",) | ("pick_pixel",) | ("tutorial",) | ("big_file",)
+# fatal: a failure skips every later step.
+STEPS = [
+    dict(id="enable_addon", what="the installed extension is enabled in Blender", fatal=True),
+    dict(id="open_sidebar", what="open the 3D viewport's sidebar (N panel)", fatal=True),
+    dict(id="ray_casting_tab", what="select the 'Ray Casting' tab of the sidebar",
+         needs=[("category",)]),
+    dict(id="setup_scene", what="run the set-up operator (the panel's button)",
+         needs=[("operator", "raycast.setup_scene")], fatal=True),
+    dict(id="xdotool_click_object", what="harness check: a real click in the viewport "
+         "selects the pixel screen object", needs=[("role", "screen")]),
+    dict(id="move_grid_keys", what="G X 0.3 Enter on the grid box recasts the rays live",
+         needs=[("role", "grid"), ("role", "samples")]),
+    dict(id="live_sample_distance", what="halving the sample distance recasts with more samples",
+         needs=[("role", "samples")]),
+    dict(id="select_pixel_operator", what="raycast.select_pixel(row, col) selects a ray",
+         needs=[("operator", "raycast.select_pixel")]),
+    dict(id="choose_dataset", what="choose another built-in voxel grid in the menu",
+         needs=[("role", "grid")]),
+    dict(id="load_big_file", what="open a 12 MB raw file: progress bar, then the new grid",
+         needs=[("any_operator", ["raycast.open_volume", "raycast.load_volume",
+                                  "raycast.open_file", "raycast.load_file"]), ("big_file",)]),
+    dict(id="panels", what="a screenshot of each panel of the tab", needs=[("category",)]),
+    dict(id="click_pixel", what="click a pixel of the render preview in an Image Editor "
+         "(xdotool): its ray becomes the selected one",
+         needs=[("preview_image",), ("pick_pixel",)]),
+    dict(id="tutorial", what="step through the tutorial with Next and Back",
+         needs=[("tutorial",)]),
+    dict(id="material_preview", what="the scene in Material Preview shading (EEVEE)",
+         needs=[("role", "samples")]),
+    dict(id="final_window", what="a screenshot of the whole window"),
+]
+
+# names the later steps look for (the add-on's panels step defines the real ones)
+PREVIEW_ROLES = ("preview", "render_preview", "screen_image")
+PICK_OPERATORS = ("raycast.pick_pixel", "raycast.pick_pixel_modal", "raycast.pick")
+TUTORIAL_NEXT = ("raycast.tutorial_next", "raycast.next_step", "raycast.tutorial_forward")
+TUTORIAL_BACK = ("raycast.tutorial_back", "raycast.tutorial_previous", "raycast.previous_step",
+                 "raycast.tutorial_prev")
+TUTORIAL_STEP_PROPS = ("tutorial_step", "tutorial_index", "step")
+
+
+def parse_args():
+    argv = sys.argv[sys.argv.index("--") + 1:] if "--" in sys.argv else []
+    opts = {"out": "/vrc/out", "ipc": "/vrc/out/ipc", "module": "bl_ext.user_default.virtual_ray_caster",
+            "big_file": "", "delay": "2.0", "ipc_timeout": "20", "steps": ""}
+    for key, val in zip(argv[::2], argv[1::2]):
+        opts[key.lstrip("-").replace("-", "_")] = val
+    opts["delay"] = float(opts["delay"])
+    opts["ipc_timeout"] = float(opts["ipc_timeout"])
+    return opts
+
+
+OPTS = parse_args()
+SHOTS = os.path.join(OPTS["out"], "shots")
+os.makedirs(SHOTS, exist_ok=True)
+os.makedirs(OPTS["ipc"], exist_ok=True)
+bpy.context.preferences.view.show_splash = False      # before the splash would open
+# an opaque sidebar (not drawn over the viewport), so panel screenshots have a plain background
+bpy.context.preferences.system.use_region_overlap = False
+RESULT = {"blender_version": bpy.app.version_string, "module": OPTS["module"], "steps": [],
+          "screenshots": [], "errors": [], "log": []}
+
+
+class Skip(Exception):
+    """The add-on does not have what this step needs (yet)."""
+
+
+def log(msg):
+    line = "[drive.py +%.2fs] %s" % (time.time() - T0, msg)
+    print(line, flush=True)
+    RESULT["log"].append(line)
+
+
+def write_result():
+    path = os.path.join(OPTS["out"], "result.json")
+    with open(path + ".tmp", "w") as f:
+        json.dump(RESULT, f, indent=2, default=str)
+    os.replace(path + ".tmp", path)
+
+
+# ---------------------------------------------------------------- Blender helpers
+def addon():
+    return sys.modules.get(OPTS["module"])
+
+
+def window():
+    return bpy.context.window_manager.windows[0]
+
+
+def view3d():
+    win = window()
+    areas = [a for a in win.screen.areas if a.type == "VIEW_3D"]
+    if not areas:
+        raise RuntimeError("no 3D viewport in the window")
+    area = max(areas, key=lambda a: a.width * a.height)
+    return win, area, region(area, "WINDOW"), region(area, "UI")
+
+
+def region(area, kind):
+    return next((r for r in area.regions if r.type == kind), None)
+
+
+def override(area=None, reg=None):
+    win = window()
+    kw = dict(window=win, screen=win.screen)
+    if area is not None:
+        kw["area"] = area
+        kw["region"] = reg or region(area, "WINDOW")
+    return bpy.context.temp_override(**kw)
+
+
+def redraw():
+    win = window()
+    for a in win.screen.areas:
+        a.tag_redraw()
+    with override():
+        bpy.ops.wm.redraw_timer(type="DRAW_WIN_SWAP", iterations=1)
+
+
+def scene():
+    return bpy.context.scene
+
+
+def by_role(role):
+    return next((ob for ob in scene().objects if ob.get("raycast_role") == role), None)
+
+
+def op_exists(idname):
+    mod, _, name = idname.partition(".")
+    return hasattr(bpy.ops, mod) and name in dir(getattr(bpy.ops, mod))
+
+
+def op_call(idname, ctx="EXEC_DEFAULT", **kw):
+    mod, _, name = idname.partition(".")
+    return getattr(getattr(bpy.ops, mod), name)(ctx, **kw)
+
+
+def addon_panels():
+    """The add-on's registered sidebar panels of the tab, in registration order."""
+    prefix = OPTS["module"]
+    mod = addon()
+    order = [c for c in getattr(mod, "classes", ()) if isinstance(c, type)]
+    seen, stack = [], list(bpy.types.Panel.__subclasses__())
+    while stack:
+        c = stack.pop(0)
+        stack.extend(c.__subclasses__())
+        if c not in seen:
+            seen.append(c)
+    panels = [c for c in seen if c.__module__.startswith(prefix) and c.is_registered
+              and getattr(c, "bl_space_type", "") == "VIEW_3D"
+              and getattr(c, "bl_region_type", "") == "UI"
+              and getattr(c, "bl_category", "") == CATEGORY]
+    idx = {c: i for i, c in enumerate(order)}
+    return sorted(panels, key=lambda c: (getattr(c, "bl_order", 0), idx.get(c, 10 ** 6)))
+
+
+def to_x11(win, reg, x, y):
+    """Region pixel (x, y) (origin bottom-left) -> X screen (origin top-left)."""
+    wx, wy = reg.x + x, reg.y + y
+    return int(round(max(win.x, 0) + wx)), int(round(max(win.y, 0) + win.height - 1 - wy))
+
+
+def evaluated_vertices(ob):
+    dg = bpy.context.evaluated_depsgraph_get()
+    ev = ob.evaluated_get(dg)
+    data = getattr(ev, "data", None)
+    if hasattr(data, "vertices"):
+        n = len(data.vertices)
+        first = tuple(round(c, 4) for c in data.vertices[0].co) if n else None
+        return n, first
+    if hasattr(data, "points"):
+        return len(data.points), None
+    return None, None
+
+
+def find_int_prop(owner, names):
+    """(owner, identifier) of the first int property whose identifier contains one of names."""
+    for ident in owner.bl_rna.properties.keys():
+        p = owner.bl_rna.properties[ident]
+        if p.type == "INT" and any(n in ident for n in names) and "tutorial" in ident:
+            return owner, ident
+    for ident in owner.bl_rna.properties.keys():      # one level down, e.g. raycast.tutorial.step
+        p = owner.bl_rna.properties[ident]
+        if p.type == "POINTER" and "tutorial" in ident:
+            sub = getattr(owner, ident)
+            for sid in sub.bl_rna.properties.keys():
+                if sub.bl_rna.properties[sid].type == "INT" and any(n in sid for n in names):
+                    return sub, sid
+    return None, None
+
+
+def preview_image():
+    imgs = list(bpy.data.images)
+    for img in imgs:
+        if img.get("raycast_role") in PREVIEW_ROLES:
+            return img
+    for img in imgs:
+        if "preview" in img.name.lower() and ("ray" in img.name.lower() or img.get("raycast_role")):
+            return img
+    return None
+
+
+def pick_mechanism():
+    """('keymap', item) for an add-on Image Editor keymap item, ('operator', id), or None."""
+    kc = bpy.context.window_manager.keyconfigs.addon
+    if kc is not None:
+        for km in kc.keymaps:
+            if km.space_type == "IMAGE_EDITOR":
+                for kmi in km.keymap_items:
+                    if kmi.idname.startswith("raycast.") and kmi.type in ("LEFTMOUSE",
+                                                                          "RIGHTMOUSE"):
+                        return ("keymap", "%s on %s in keymap %r" % (kmi.idname, kmi.type, km.name))
+    for idname in PICK_OPERATORS:
+        if op_exists(idname):
+            return ("operator", idname)
+    return None
+
+
+def tutorial_ops():
+    nxt = next((o for o in TUTORIAL_NEXT if op_exists(o)), None)
+    back = next((o for o in TUTORIAL_BACK if op_exists(o)), None)
+    return nxt, back
+
+
+def missing(need):
+    """None if the need is met, else the reason the step is skipped."""
+    kind = need[0]
+    if kind == "operator":
+        return None if op_exists(need[1]) else "the add-on has no operator %s (yet)" % need[1]
+    if kind == "any_operator":
+        return None if any(op_exists(o) for o in need[1]) else \
+            "the add-on has none of the operators %s (yet)" % ", ".join(need[1])
+    if kind == "category":
+        return None if addon_panels() else \
+            "no sidebar panel with bl_category %r is registered (yet)" % CATEGORY
+    if kind == "role":
+        return None if by_role(need[1]) else "no object with raycast_role %r in the scene" % need[1]
+    if kind == "preview_image":
+        return None if preview_image() else ("no render preview image (an image with "
+                                             "raycast_role in %s) after set-up" % (PREVIEW_ROLES,))
+    if kind == "pick_pixel":
+        return None if pick_mechanism() else ("no way to pick a pixel in the Image Editor (an "
+                                              "add-on keymap item raycast.* on LEFTMOUSE for "
+                                              "IMAGE_EDITOR, or one of %s)" % (PICK_OPERATORS,))
+    if kind == "tutorial":
+        nxt, back = tutorial_ops()
+        owner, ident = find_int_prop(scene().raycast, TUTORIAL_STEP_PROPS) \
+            if hasattr(scene(), "raycast") else (None, None)
+        if nxt and back and ident:
+            return None
+        return ("no tutorial yet (Next: one of %s, Back: one of %s, an int property "
+                "scene.raycast.tutorial_step or scene.raycast.tutorial.step)"
+                % (TUTORIAL_NEXT, TUTORIAL_BACK))
+    if kind == "big_file":
+        return None if OPTS["big_file"] and os.path.isfile(OPTS["big_file"]) else \
+            "no --big-file given"
+    raise ValueError("unknown need %r" % (need,))
+
+
+# ---------------------------------------------------------------- screenshots
+def screenshot(name, what, crop=None, trim=False):
+    """Grab the X screen (what a user sees); crop = region or (x0, y0, x1, y1) in X coords."""
+    from PIL import Image, ImageChops, ImageGrab
+    redraw()
+    time.sleep(0.1)
+    redraw()
+    time.sleep(0.25)   # let the X server finish the swap before XGetImage
+    full = ImageGrab.grab(xdisplay=os.environ.get("DISPLAY"))
+    win = window()
+    box = (max(win.x, 0), max(win.y, 0), max(win.x, 0) + win.width, max(win.y, 0) + win.height)
+    if crop is not None:
+        if hasattr(crop, "width"):     # a region
+            x0, y1 = to_x11(win, crop, 0, 0)
+            x1, y0 = to_x11(win, crop, crop.width - 1, crop.height - 1)
+            box = (x0, y0, x1 + 1, y1 + 1)
+        else:
+            box = tuple(crop)
+    img = full.crop(box).convert("RGB")
+    if trim:   # cut the empty region background below the panels (tab strip excluded)
+        body = img.crop((0, 0, int(img.width * 0.85), img.height - 6))   # not the border rows
+        bg = Image.new("RGB", body.size, body.getpixel((body.width // 2, body.height - 3)))
+        diff = ImageChops.difference(body, bg).convert("L").point(lambda v: 255 if v > 6 else 0)
+        bbox = diff.getbbox()
+        if bbox:
+            img = img.crop((0, 0, img.width, min(img.height, bbox[3] + 8)))
+    path = os.path.join(SHOTS, name + ".png")
+    img.save(path)
+    lo, hi = zip(*img.getextrema())
+    entry = {"name": name, "path": path, "what": what, "size": list(img.size),
+             "box": list(box), "rgb_min_max": [min(lo), max(hi)]}
+    RESULT["screenshots"].append(entry)
+    log("screenshot %s %s" % (name, entry["size"]))
+    if max(hi) - min(lo) < 10:
+        raise RuntimeError("screenshot %s is blank (rgb %s)" % (name, entry["rgb_min_max"]))
+    return entry
+
+
+# ---------------------------------------------------------------- xdotool through the host
+_REQ = [0]
+
+
+def xdo(actions, why):
+    """Generator: ask the host to play xdotool actions; waits for its answer."""
+    _REQ[0] += 1
+    rid = _REQ[0]
+    req = {"id": rid, "why": why, "actions": actions}
+    path = os.path.join(OPTS["ipc"], "req_%03d.json" % rid)
+    with open(path + ".tmp", "w") as f:
+        json.dump(req, f)
+    os.replace(path + ".tmp", path)
+    done = os.path.join(OPTS["ipc"], "done_%d.json" % rid)
+    deadline = time.time() + OPTS["ipc_timeout"]
+    while not os.path.exists(done):
+        if time.time() > deadline:
+            raise RuntimeError("the host did not play xdotool request %d (%s) in %.0f s: is "
+                               "host.py running?" % (rid, why, OPTS["ipc_timeout"]))
+        yield 0.05
+    with open(done) as f:
+        ans = json.load(f)
+    if not ans["ok"]:
+        raise RuntimeError("xdotool failed: %s" % ans["output"])
+    yield 0.3    # let Blender handle the events
+
+
+def click_at(x, y, why, mods=None):
+    acts = [["mousemove", x + 3, y], ["sleep", 0.1], ["mousemove", x, y], ["sleep", 0.2]]
+    if mods:
+        acts += [["keydown", mods], ["click", 1], ["keyup", mods]]
+    else:
+        acts += [["click", 1]]
+    return xdo(acts, why)
+
+
+def wait_until(cond, timeout, what):
+    deadline = time.time() + timeout
+    while not cond():
+        if time.time() > deadline:
+            raise RuntimeError("timed out after %.0f s waiting for %s" % (timeout, what))
+        yield 0.1
+
+
+# ---------------------------------------------------------------- step implementations
+def step_enable_addon(spec):
+    import addon_utils
+    mod_name = OPTS["module"]
+    prefs = bpy.context.preferences
+    RESULT["addon_enabled_at_startup"] = mod_name in prefs.addons
+    RESULT["gpu"] = gpu_info()
+    log("add-on %s enabled at startup: %s; gpu %s" % (mod_name, RESULT["addon_enabled_at_startup"],
+                                                       RESULT["gpu"]))
+    if mod_name not in prefs.addons or addon() is None:
+        errs = []
+        mod = addon_utils.enable(mod_name, default_set=True,
+                                 handle_error=lambda ex: errs.append(traceback.format_exc()))
+        if mod is None or errs:
+            raise RuntimeError("the add-on failed to enable in Blender %s:\n%s" % (
+                bpy.app.version_string, "\n".join(errs) or "addon_utils.enable returned None"))
+        log("enabled it with addon_utils.enable (it was not enabled at startup)")
+    RESULT["addon_file"] = getattr(addon(), "__file__", None)
+    if not hasattr(bpy.types.Scene, "raycast"):
+        raise RuntimeError("enabled, but bpy.types.Scene has no 'raycast' settings")
+    yield 0
+
+
+def gpu_info():
+    try:
+        import gpu
+        return {"backend": gpu.platform.backend_type_get(), "renderer": gpu.platform.renderer_get()}
+    except Exception as ex:
+        return {"error": repr(ex)}
+
+
+def step_open_sidebar(spec):
+    win, area, _, _ = view3d()
+    RESULT["window_size"] = [win.width, win.height]
+    area.spaces.active.show_region_ui = True
+    redraw()
+    yield 0.5
+    ui = region(area, "UI")
+    if ui is None or ui.width < 50:
+        raise RuntimeError("the sidebar did not open (UI region %r)" % (ui and ui.width))
+
+
+def step_ray_casting_tab(spec):
+    win, area, _, ui = view3d()
+    before = ui.active_panel_category
+    ui.active_panel_category = CATEGORY
+    yield 0.5
+    _, area, _, ui = view3d()
+    if ui.active_panel_category != CATEGORY:
+        raise RuntimeError("active_panel_category is %r after setting %r (from %r)"
+                           % (ui.active_panel_category, CATEGORY, before))
+    labels = [p.bl_label for p in addon_panels()]
+    RESULT["panels"] = labels
+    log("tab %r panels %s" % (CATEGORY, labels))
+    screenshot("sidebar_ray_casting", "the Ray Casting tab, before set-up", crop=ui, trim=True)
+
+
+def step_setup_scene(spec):
+    win, area, reg, _ = view3d()
+    # start from an empty scene, as a user would: delete the startup file's cube, light, camera
+    for ob in list(scene().objects):
+        if ob.get("raycast_role") is None and ob.name in ("Cube", "Light", "Camera"):
+            bpy.data.objects.remove(ob)
+    with override(area, reg):
+        ret = bpy.ops.raycast.setup_scene("INVOKE_DEFAULT")
+    if ret != {"FINISHED"}:
+        raise RuntimeError("raycast.setup_scene returned %s (last_error %r)"
+                           % (ret, scene().raycast.last_error))
+    roles = sorted({ob.get("raycast_role") for ob in scene().objects if ob.get("raycast_role")})
+    log("set up: roles %s" % roles)
+    for need in ("grid", "camera", "screen", "rays", "samples"):
+        if need not in roles:
+            raise RuntimeError("no %r object after set-up (roles %s)" % (need, roles))
+    for ob in scene().objects:       # frame the ray casting scene (as the user would: Home)
+        ob.select_set(ob.get("raycast_role") is not None)
+    with override(area, reg):
+        bpy.ops.view3d.view_selected()
+        bpy.ops.object.select_all(action="DESELECT")
+    yield 1.0
+    screenshot("viewport_setup", "the ray casting scene after set-up (whole window)")
+    if addon_panels():
+        screenshot("sidebar_after_setup", "the Ray Casting tab after set-up",
+                   crop=view3d()[3], trim=True)
+
+
+def step_xdotool_click_object(spec):
+    from bpy_extras.view3d_utils import location_3d_to_region_2d
+    from mathutils import Vector
+    win, area, reg, _ = view3d()
+    target = by_role("screen")
+    hidden = [ob for ob in scene().objects if ob is not target and ob.visible_get()]
+    for ob in hidden:
+        ob.hide_set(True)
+    try:
+        for ob in scene().objects:
+            ob.select_set(False)
+        bpy.context.view_layer.objects.active = None
+        yield 0.5
+        centre = sum((target.matrix_world @ Vector(c) for c in target.bound_box), Vector()) / 8
+        p = location_3d_to_region_2d(reg, area.spaces.active.region_3d, centre)
+        if p is None:
+            raise RuntimeError("the screen object is behind the viewport")
+        x, y = to_x11(win, reg, p.x, p.y)
+        log("clicking the screen object at region %s -> X (%d, %d)" % (tuple(p), x, y))
+        yield from click_at(x, y, "select the screen object")
+        yield 0.3
+        active = bpy.context.view_layer.objects.active
+        if active is not target or not target.select_get():
+            raise RuntimeError("a left click at X (%d, %d) did not select %r (active: %r)"
+                               % (x, y, target.name, active and active.name))
+    finally:
+        for ob in hidden:
+            ob.hide_set(False)
+        with override(area, reg):
+            bpy.ops.ed.undo_push(message="drive.py: unhide")   # a later Ctrl+Z keeps them shown
+
+
+def step_move_grid_keys(spec):
+    win, area, reg, _ = view3d()
+    grid, samples = by_role("grid"), by_role("samples")
+    for ob in scene().objects:
+        ob.select_set(False)
+    grid.select_set(True)
+    bpy.context.view_layer.objects.active = grid
+    with override(area, reg):
+        bpy.ops.ed.undo_push(message="drive.py: before the move")
+    x0 = grid.location.x
+    n0, v0 = evaluated_vertices(samples)
+    cx, cy = to_x11(win, reg, reg.width // 3, reg.height // 2)
+    yield from xdo([["mousemove", cx, cy], ["sleep", 0.2], ["key", "g"], ["sleep", 0.1],
+                    ["key", "x"], ["type", "0.3"], ["sleep", 0.1], ["key", "Return"]],
+                   "G X 0.3 Enter on the grid box")
+    yield from wait_until(lambda: abs(grid.location.x - (x0 + 0.3)) < 1e-4, 5,
+                          "the grid box to move by 0.3 (it is at x=%.3f)" % grid.location.x)
+    yield 0.5
+    n1, v1 = evaluated_vertices(samples)
+    log("grid x %.3f -> %.3f; samples %s %s -> %s %s" % (x0, grid.location.x, n0, v0, n1, v1))
+    if (n1, v1) == (n0, v0):
+        raise RuntimeError("moving the grid box did not recast the samples")
+    screenshot("viewport_grid_moved", "after moving the grid box with G X 0.3")
+    yield from xdo([["mousemove", cx, cy], ["key", "ctrl+z"]], "undo the move")
+    # undo reloads the data-blocks: look the objects up again
+    yield from wait_until(lambda: abs(by_role("grid").location.x - x0) < 1e-4, 5,
+                          "undo of the move")
+    yield 0.3
+    n2, v2 = evaluated_vertices(by_role("samples"))
+    if (n2, v2) != (n0, v0):
+        raise RuntimeError("after undoing the move the samples are %s %s, before it %s %s"
+                           % (n2, v2, n0, v0))
+    by_role("grid").select_set(False)
+
+
+def step_live_sample_distance(spec):
+    props = scene().raycast
+    samples = by_role("samples")
+    n0, _ = evaluated_vertices(samples)
+    d0 = props.sample_distance
+    props.sample_distance = d0 / 2
+    yield 0.5
+    n1, _ = evaluated_vertices(samples)
+    log("sample distance %.3f -> %.3f: samples object %s -> %s vertices" % (
+        d0, props.sample_distance, n0, n1))
+    if not n1 or not n0 or n1 <= n0:
+        raise RuntimeError("halving the sample distance did not add samples (%s -> %s)" % (n0, n1))
+    screenshot("viewport_sample_distance", "sample distance %.3f" % props.sample_distance)
+    props.sample_distance = d0
+    yield 0.3
+
+
+def step_select_pixel_operator(spec):
+    props = scene().raycast
+    row, col = props.screen_height // 2, props.screen_width // 2 - 1
+    win, area, reg, _ = view3d()
+    with override(area, reg):
+        ret = bpy.ops.raycast.select_pixel(row=row, col=col)
+    if ret != {"FINISHED"} or (props.selected_row, props.selected_col) != (row, col):
+        raise RuntimeError("select_pixel(%d, %d) -> %s, selection (%d, %d)" % (
+            row, col, ret, props.selected_row, props.selected_col))
+    yield 0.5
+    screenshot("viewport_selected_ray", "the ray of pixel (%d, %d) selected" % (row, col))
+
+
+def step_choose_dataset(spec):
+    props = scene().raycast
+    items = [i.identifier for i in props.bl_rna.properties["dataset"].enum_items]
+    old = props.dataset
+    new = next((i for i in items if i not in (old, "FILE")), None)
+    if new is None:
+        raise Skip("only one built-in dataset")
+    grid = by_role("grid")
+    dims0 = tuple(round(d, 4) for d in grid.dimensions)
+    props.dataset = new
+    yield 1.0
+    if props.dataset != new or props.last_error:
+        raise RuntimeError("choosing %r: dataset is %r, last_error %r"
+                           % (new, props.dataset, props.last_error))
+    log("dataset %s -> %s, grid dims %s -> %s" % (old, new, dims0,
+                                                tuple(round(d, 4) for d in grid.dimensions)))
+    screenshot("viewport_dataset_%s" % new, "the %s voxel grid" % new)
+    props.dataset = old
+    yield 0.5
+
+
+def loading_props(props):
+    """Settings saying a load is under way: a true bool named *loading*, or a *progress*
+    float strictly between 0 and 1."""
+    out = []
+    for k in props.bl_rna.properties.keys():
+        kind = props.bl_rna.properties[k].type
+        if kind == "BOOLEAN" and "loading" in k and getattr(props, k):
+            out.append(k)
+        elif kind == "FLOAT" and "progress" in k and 0.0 < getattr(props, k) < 1.0:
+            out.append(k)
+    return out
+
+
+def step_load_big_file(spec):
+    props = scene().raycast
+    idname = next(o for o in spec["needs"][0][1] if op_exists(o))
+    path = OPTS["big_file"]
+    win, area, reg, ui = view3d()
+    nwin = len(bpy.context.window_manager.windows)
+    with override(area, reg):
+        ret = op_call(idname, "INVOKE_DEFAULT", filepath=path)
+    log("%s(filepath=%s) -> %s" % (idname, path, ret))
+    if len(bpy.context.window_manager.windows) > nwin:
+        raise RuntimeError("%s opened a file browser although filepath was given: the harness "
+                           "expects invoke to load directly when filepath is set" % idname)
+    if "CANCELLED" in ret:
+        raise RuntimeError("%s cancelled: %s" % (idname, props.last_error))
+    shot = False
+    t = time.time()
+    while True:
+        loading = loading_props(props)
+        if not loading:
+            break
+        if not shot:
+            yield 0.4      # let the panel grow to show the bar (Blender animates panel sizes)
+            if loading_props(props):
+                screenshot("loading_progress", "loading a 12 MB raw file: the progress bar")
+            shot = True
+            continue
+        if time.time() - t > 60:
+            raise RuntimeError("still loading after 60 s (%s)" % loading)
+        yield 0.2
+    yield 0.5
+    if props.last_error or os.path.abspath(bpy.path.abspath(props.filepath)) != path:
+        raise RuntimeError("after loading: filepath %r, last_error %r" % (props.filepath,
+                                                                           props.last_error))
+    log("loaded %s in %.1f s (progress shown: %s)" % (path, time.time() - t, shot))
+    screenshot("viewport_big_file", "the 256 x 256 x 192 volume loaded from a raw file")
+
+
+def _set_registered(classes, on):
+    for c in (classes if on else reversed(classes)):
+        if c.is_registered != on:
+            (bpy.utils.register_class if on else bpy.utils.unregister_class)(c)
+
+
+def step_panels(spec):
+    """One screenshot per panel: the others are unregistered for the shot, then restored."""
+    win, area, _, ui = view3d()
+    ui.active_panel_category = CATEGORY
+    panels = addon_panels()
+    top = [p for p in panels if not getattr(p, "bl_parent_id", "")]
+
+    def family(p):
+        out, todo = [], [p]
+        while todo:
+            q = todo.pop(0)
+            out.append(q)
+            todo += [c for c in panels if getattr(c, "bl_parent_id", "") ==
+                     getattr(q, "bl_idname", q.__name__)]
+        return out
+    labels = [p.bl_label for p in top]
+    RESULT["panels"] = labels
+    want = [l for l in PANEL_ORDER if l in labels]
+    if len(want) == len(PANEL_ORDER) and [l for l in labels if l in PANEL_ORDER] != PANEL_ORDER:
+        raise RuntimeError("panels in order %s, issue 4 asks for %s" % (labels, PANEL_ORDER))
+    screenshot("sidebar_all_panels", "the Ray Casting tab with all its panels", crop=ui, trim=True)
+    try:
+        for i, p in enumerate(top):
+            others = [c for q in top if q is not p for c in family(q)]
+            _set_registered(others, False)
+            yield 0.4
+            name = "panel_%02d_%s" % (i + 1, p.bl_label.lower().replace(" ", "_"))
+            screenshot(name, "the %s panel" % p.bl_label, crop=view3d()[3], trim=True)
+            _set_registered(others, True)
+    finally:
+        # restore the add-on's own registration order
+        _set_registered(panels, False)
+        _set_registered(panels, True)
+    yield 0.3
+
+
+def step_click_pixel(spec):
+    props = scene().raycast
+    img = preview_image()
+    kind, how = pick_mechanism()
+    win, area3d, _, _ = view3d()
+    before_areas = set(a.as_pointer() for a in win.screen.areas)
+    with override(area3d):
+        bpy.ops.screen.area_split(direction="VERTICAL", factor=0.55)
+    yield 0.5
+    new = [a for a in win.screen.areas if a.as_pointer() not in before_areas]
+    if not new:
+        raise RuntimeError("could not split the viewport for an Image Editor")
+    ie = new[0]
+    ie.type = "IMAGE_EDITOR"
+    ie.spaces.active.image = img
+    yield 0.5
+    reg = region(ie, "WINDOW")
+    with override(ie, reg):
+        bpy.ops.image.view_all(fit_view=True)
+    yield 0.5
+    W, H = props.screen_width, props.screen_height
+    cur = (props.selected_row, props.selected_col)
+    row, col = next((r, c) for r, c in ((1, W - 2), (H - 2, 1), (0, 0)) if (r, c) != cur)
+    u, v = (col + 0.5) / W, 1.0 - (row + 0.5) / H       # row 0 at the top of the image
+    rx, ry = reg.view2d.view_to_region(u, v, clip=False)
+    x, y = to_x11(win, reg, rx, ry)
+    log("picking pixel (%d, %d) via %s %s: uv (%.3f, %.3f) -> region (%d, %d) -> X (%d, %d)"
+        % (row, col, kind, how, u, v, rx, ry, x, y))
+    if kind == "operator":
+        with override(ie, reg):
+            ret = op_call(how, "INVOKE_DEFAULT")
+        log("%s invoked: %s" % (how, ret))
+        yield 0.3
+    yield from click_at(x, y, "click pixel (%d, %d) of the preview" % (row, col))
+    yield from wait_until(lambda: (props.selected_row, props.selected_col) != cur, 5,
+                          "the selection to change from %s" % (cur,))
+    got = (props.selected_row, props.selected_col)
+    try:   # diagnostic: the colour under the cursor against the image's pixel there
+        from PIL import ImageGrab
+        rgb = ImageGrab.grab(xdisplay=os.environ.get("DISPLAY")).convert("RGB").getpixel((x, y))
+        iw, ih = img.size
+        ix, iy = int(u * iw), int(v * ih)
+        i = 4 * (iy * iw + ix)
+        want = [round(255 * c) for c in img.pixels[i:i + 3]]
+        RESULT["click_pixel_colour"] = {"screen": list(rgb), "image_linear": want}
+        log("colour under the cursor %s; image pixel (%d, %d) %s" % (rgb, ix, iy, want))
+    except Exception as ex:
+        log("colour diagnostic failed: %r" % ex)
+    if got != (row, col):
+        raise RuntimeError("clicked pixel (%d, %d) but (%d, %d) got selected" % ((row, col) + got))
+    screenshot("image_editor_pick", "pixel (%d, %d) picked in the Image Editor" % (row, col))
+
+
+def step_tutorial(spec):
+    nxt, back = tutorial_ops()
+    owner, ident = find_int_prop(scene().raycast, TUTORIAL_STEP_PROPS)
+    win, area, reg, ui = view3d()
+    start = getattr(owner, ident)
+    seen = [start]
+    tut = [p for p in addon_panels() if "tutorial" in p.bl_label.lower()]
+    for i in range(20):
+        with override(area, ui):
+            ret = op_call(nxt, "INVOKE_DEFAULT")
+        yield 0.3
+        seen.append(getattr(owner, ident))
+        if i in (0, 4) and tut:
+            screenshot("tutorial_step_%02d" % seen[-1], "tutorial step %d" % seen[-1],
+                       crop=view3d()[3], trim=True)
+        if seen[-1] == seen[-2]:    # the last step
+            break
+        if ret != {"FINISHED"}:
+            raise RuntimeError("%s returned %s" % (nxt, ret))
+    log("tutorial %s: %s" % (ident, seen))
+    if len(set(seen)) < 2:
+        raise RuntimeError("%s did not change %s (%s)" % (nxt, ident, seen))
+    top = seen[-1]
+    with override(area, ui):
+        op_call(back, "INVOKE_DEFAULT")
+    yield 0.3
+    if getattr(owner, ident) != top - 1:
+        raise RuntimeError("%s from step %d went to %d" % (back, top, getattr(owner, ident)))
+    RESULT["tutorial_steps"] = len(set(seen))
+
+
+def step_material_preview(spec):
+    win, area, reg, _ = view3d()
+    shading = area.spaces.active.shading
+    before = shading.type
+    shading.type = "MATERIAL"
+    yield 6.0      # EEVEE compiles its shaders on llvmpipe
+    redraw()
+    yield 2.0
+    screenshot("viewport_material_preview", "the ray casting scene in Material Preview")
+    shading.type = before
+    yield 0.3
+
+
+def step_final_window(spec):
+    screenshot("window_final", "the whole Blender window at the end of the run")
+    yield 0
+
+
+# ---------------------------------------------------------------- the runner (timers)
+class Runner:
+    def __init__(self):
+        only = [x for x in OPTS["steps"].split(",") if x]
+        unknown = set(only) - {s["id"] for s in STEPS}
+        if unknown:
+            raise SystemExit("drive.py: unknown steps %s" % sorted(unknown))
+        self.todo = [s for s in STEPS if not only or s["id"] in only]
+        self.gen = None
+        self.cur = None
+        self.t_step = 0
+        self.abort = None
+
+    def record(self, status, **kw):
+        entry = {"id": self.cur["id"], "what": self.cur.get("what", ""), "status": status,
+                 "seconds": round(time.time() - self.t_step, 2), **kw}
+        RESULT["steps"].append(entry)
+        log("%s %s %s" % (status.upper(), self.cur["id"], kw.get("reason", "")))
+        write_result()
+
+    def __call__(self):
+        try:
+            return self.tick()
+        except Exception:          # the runner itself broke: never hang Blender
+            RESULT["errors"].append("drive.py runner: " + traceback.format_exc())
+            write_result()
+            os._exit(3)
+
+    def tick(self):
+        if self.gen is None:
+            if not self.todo:
+                return self.finish()
+            self.cur = self.todo.pop(0)
+            self.t_step = time.time()
+            if self.abort:
+                self.record("skipped", reason="after %s failed" % self.abort)
+                return 0.01
+            reasons = [r for r in (missing(n) for n in self.cur.get("needs", ())) if r]
+            if reasons:
+                self.record("skipped", reason="; ".join(reasons))
+                return 0.01
+            log("step %s: %s" % (self.cur["id"], self.cur.get("what", "")))
+            self.gen = globals()["step_" + self.cur["id"]](self.cur)
+        try:
+            wait = next(self.gen)
+            return max(float(wait or 0), 0.01)
+        except StopIteration:
+            self.gen = None
+            self.record("passed")
+            return 0.5
+        except Skip as s:
+            self.gen = None
+            self.record("skipped", reason=str(s))
+            return 0.1
+        except Exception:
+            tb = traceback.format_exc()
+            print(tb, flush=True)
+            self.gen = None
+            self.record("failed", error=tb)
+            if self.cur.get("fatal"):
+                self.abort = self.cur["id"]
+            return 0.5
+
+    def finish(self):
+        RESULT["elapsed_s"] = round(time.time() - T0, 2)
+        write_result()
+        log("done: %s" % {s: sum(1 for x in RESULT["steps"] if x["status"] == s)
+                          for s in ("passed", "skipped", "failed")})
+        with bpy.context.temp_override(window=window()):
+            bpy.ops.wm.quit_blender()
+        return None
+
+
+bpy.app.timers.register(Runner(), first_interval=OPTS["delay"])
+log("driver ready in Blender %s (module %s)" % (bpy.app.version_string, OPTS["module"]))
