@@ -112,7 +112,7 @@ class FigureScene:
         r.filepath = str(Path(path).resolve())
         if self.engine == "BLENDER_WORKBENCH":
             shading = scene.display.shading
-            shading.light = "STUDIO"
+            shading.light = "FLAT"  # true colours: rays and samples show their values
             shading.color_type = "VERTEX"  # the objects' colour attributes
             shading.show_xray = False
             scene.display.render_aa = "8"
@@ -145,6 +145,9 @@ class FigureScene:
         if self.view is not None:
             self.bpy.data.objects.remove(self.view)
             self.view = None
-        self.bpy.ops.wm.save_as_mainfile(filepath=str(Path(path).resolve()), check_existing=False)
+        path = Path(path).resolve()
+        if path.exists():
+            path.unlink()  # replaced, not kept as a .blend1 backup
+        self.bpy.ops.wm.save_as_mainfile(filepath=str(path), check_existing=False)
         return path
 
