@@ -15,7 +15,8 @@ import numpy as np
 from . import raycast_core as rc
 
 __all__ = ["settings_from_props", "transfer_function_from_props", "camera_from_object",
-           "horizontal_fov", "load_volume", "Frame", "cast_frame", "ray_arrays",
+           "horizontal_fov", "load_volume", "remember_volume", "cached_volume",
+           "file_arguments", "Frame", "cast_frame", "ray_arrays",
            "sample_arrays", "screen_arrays", "sample_radius", "ray_radius",
            "AFTER_LENGTH", "HOLD_SECONDS", "SECTION_BEFORE", "SECTION_INSIDE",
            "SECTION_AFTER", "SECTION_MISS"]
@@ -87,29 +88,74 @@ def camera_from_object(obj, width, height):
 _VOLUMES = {}
 
 
+def file_arguments(p):
+    """The raw-file fields of ``scene.raycast`` as ``rc.load_volume`` keywords (unset ones left out)."""
+    kw = {}
+    dims = tuple(int(v) for v in getattr(p, "file_dims", (0, 0, 0)))
+    if all(dims):
+        kw["dims"] = dims
+    dtype = getattr(p, "file_dtype", "AUTO")
+    if dtype and dtype != "AUTO":
+        kw["dtype"] = dtype
+    spacing = tuple(float(v) for v in getattr(p, "file_spacing", (0.0, 0.0, 0.0)))
+    if all(v > 0 for v in spacing):
+        kw["spacing"] = spacing
+    return kw
+
+
+def _file_path(p):
+    import bpy
+    return os.path.abspath(bpy.path.abspath(p.filepath))
+
+
+def _file_key(path, kw):
+    try:
+        st = os.stat(path)
+    except OSError:
+        raise FileNotFoundError(f"volume file not found: {path}") from None
+    return ("file", path, st.st_mtime_ns, st.st_size, tuple(sorted(kw.items())))
+
+
+def _remember(key, vol):
+    if len(_VOLUMES) >= 3:  # a few recent volumes; big scans should not pile up
+        _VOLUMES.pop(next(iter(_VOLUMES)))
+    _VOLUMES[key] = vol
+
+
 def load_volume(p):
     """The scene's volume (built-in dataset or file), cached by name or path and file date."""
     if p.dataset == "FILE":
         if not p.filepath:
             raise ValueError("no volume file chosen: set a file path or pick a built-in dataset")
-        import bpy
-        path = os.path.abspath(bpy.path.abspath(p.filepath))
-        try:
-            st = os.stat(path)
-        except OSError:
-            raise FileNotFoundError(f"volume file not found: {path}") from None
-        key = ("file", path, st.st_mtime_ns, st.st_size)
-        loader = lambda: rc.load_volume(path)  # noqa: E731
+        path = _file_path(p)
+        kw = file_arguments(p)
+        key = _file_key(path, kw)
+        loader = lambda: rc.load_volume(path, **kw)  # noqa: E731
     else:
         key = ("dataset", p.dataset)
         loader = lambda: rc.datasets.load(p.dataset)  # noqa: E731
     vol = _VOLUMES.get(key)
     if vol is None:
         vol = loader()
-        if len(_VOLUMES) >= 3:  # a few recent volumes; big scans should not pile up
-            _VOLUMES.pop(next(iter(_VOLUMES)))
-        _VOLUMES[key] = vol
+        _remember(key, vol)
     return vol
+
+
+def remember_volume(p, vol):
+    """Cache ``vol`` as the volume of the settings' file (loaded elsewhere, e.g. in a thread)."""
+    _remember(_file_key(_file_path(p), file_arguments(p)), vol)
+
+
+def cached_volume(p):
+    """The scene's volume if it is loaded already, else None (never loads: safe in draw())."""
+    try:
+        if p.dataset == "FILE":
+            if not p.filepath:
+                return None
+            return _VOLUMES.get(_file_key(_file_path(p), file_arguments(p)))
+        return _VOLUMES.get(("dataset", p.dataset))
+    except (OSError, ValueError):
+        return None
 
 
 def clear_cache():

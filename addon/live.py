@@ -16,14 +16,19 @@ import numpy as np
 from bpy.app.handlers import persistent
 
 from . import compute
+from . import histogram_image
+from . import preview_image
+from . import ramp_sync
 from . import raycast_core as rc
 from . import scene as sc
+from . import table
 from . import volume_object
 
 __all__ = ["update_scene", "setup_scene", "select_pixel", "selected_records", "frame",
-           "settings_changed", "dataset_changed", "selection_changed", "volume_toggled",
-           "apply_recommended_transfer_function", "suspended", "timing", "is_set_up",
-           "register", "unregister"]
+           "cached_frame", "cached_selected_records", "core_inputs", "settings_changed",
+           "dataset_changed", "selection_changed", "volume_toggled", "table_changed",
+           "table_replaced", "use_volume_file", "apply_recommended_transfer_function",
+           "suspended", "is_suspended", "timing", "is_set_up", "register", "unregister"]
 
 _STATES = {}
 _suspend = 0
@@ -56,6 +61,11 @@ def suspended():
         yield
     finally:
         _suspend -= 1
+
+
+def is_suspended():
+    """Whether property callbacks are being ignored (inside :func:`suspended`)."""
+    return _suspend > 0
 
 
 def is_set_up(scene):
@@ -139,11 +149,12 @@ def update_scene(scene, raise_errors=False):
                 "Speed": float(speed), "Selected Pixel": _selected_index(props)}
         if objs["rays"] is not None:
             sc.write_rays(objs["rays"], rays)
-            sc.set_modifier_inputs(objs["rays"], dict(anim, Anchor=objs["screen"]))
+            sc.set_modifier_inputs(objs["rays"], dict(anim, Anchor=_anchor(objs)))
         if objs["samples"] is not None:
             sc.write_samples(objs["samples"], samples)
             subdiv = 2 if len(samples["positions"]) <= MANY_SAMPLES else 1
             sc.set_modifier_inputs(objs["samples"], dict(anim, Subdivisions=subdiv))
+        _write_images(scene, frame, vol, tf)
         t_write = time.perf_counter()
         if state.resolution != (W, H):
             _sync_render_aspect(scene, W, H)
@@ -167,6 +178,41 @@ def update_scene(scene, raise_errors=False):
         return frame
     finally:
         _busy = False
+
+
+_ANCHOR_GREY = (0.5, 0.5, 0.5, 1.0)
+
+
+def _anchor(objs):
+    """The object lending the rays' tubes the active colour name ``raycast_color``.
+
+    Realize Instances takes the name from a mesh that has one; the grid box (8 vertices,
+    cheap to realize and drop) gets a grey ``raycast_color`` for it. The pixel screen no
+    longer serves: its active colour is its per-corner copy, ``raycast_pixel_color``.
+    """
+    grid = objs.get("grid")
+    if grid is None or grid.type != "MESH":
+        return objs.get("screen")
+    mesh = grid.data
+    from . import geometry as geo
+    from . import nodes
+    name = nodes.COLOR_ATTRIBUTE
+    a = mesh.attributes.get(name)
+    if a is None or a.domain != "POINT" or len(a.data) != len(mesh.vertices):
+        geo.write_attribute(mesh, name, np.tile(_ANCHOR_GREY, (len(mesh.vertices), 1)),
+                            "POINT", "FLOAT_COLOR")
+    if mesh.color_attributes.active_color_name != name:
+        geo.set_active_color(mesh, name)
+    return grid
+
+
+def _write_images(scene, frame, vol, tf):
+    """The render preview and the histogram follow every recast (failures only print)."""
+    try:
+        preview_image.write_preview(scene, frame)
+        histogram_image.write_histogram(vol, tf)
+    except (ValueError, RuntimeError, TypeError) as exc:
+        print(f"Virtual Ray Caster: the preview images could not be written: {exc}")
 
 
 def _report(props, exc):
@@ -195,16 +241,35 @@ def frame(scene):
     return f
 
 
+def cached_frame(scene):
+    """The last cast frame, or None: never casts (safe in a panel's draw())."""
+    return _state(scene).frame
+
+
+def core_inputs(scene, width=None, height=None):
+    """``(volume, transfer function, camera, settings)`` of the scene, as the core takes them.
+
+    The camera is the virtual camera at ``width`` x ``height`` (default: the pixel
+    screen's resolution); the volume a shallow copy placed by the grid box, so a
+    render in a thread is not moved under it. Raises ValueError/OSError like an update.
+    """
+    import copy
+    props = scene.raycast
+    vol = copy.copy(compute.load_volume(props))
+    grid = sc.find_object(scene, "grid")
+    if grid is not None:
+        vol.matrix = np.array(grid.matrix_world, dtype=np.float64)
+    tf = compute.transfer_function_from_props(props)
+    settings = compute.settings_from_props(props)
+    cam = compute.camera_from_object(sc.find_object(scene, "camera"),
+                                     width or props.screen_width, height or props.screen_height)
+    return vol, tf, cam, settings
+
+
 def apply_recommended_transfer_function(props, name):
     """Replace the table with the core's recommended one for dataset ``name``."""
-    rows = rc.datasets.recommended_transfer_function(name)
-    with suspended():
-        props.transfer_function.clear()
-        for density, color in rows:
-            row = props.transfer_function.add()
-            row.density = density
-            row.color = color
-        props.transfer_function_index = 0
+    table.set_rows(props, rc.datasets.recommended_transfer_function(name), active=0)
+    ramp_sync.push(props)
 
 
 def setup_scene(scene):
@@ -216,9 +281,12 @@ def setup_scene(scene):
     props = scene.raycast
     vol = compute.load_volume(props)  # fails early, before anything is made
     if not len(props.transfer_function):
-        apply_recommended_transfer_function(
-            props, props.dataset if props.dataset != "FILE" else rc.datasets.names()[0])
+        table.set_rows(props, table.default_rows(props, vol), active=0)
+        props.table_owner = table.dataset_key(props)
+    elif not props.table_owner:
+        props.table_owner = table.dataset_key(props)
     objs = sc.setup_objects(scene, vol.half_extent)
+    ramp_sync.ensure_ramp(props)
     _state(scene).resolution = None
     update_scene(scene, raise_errors=True)
     return objs
@@ -245,15 +313,58 @@ def dataset_changed(scene):
         return
     state = _state(scene)
     try:
-        compute.load_volume(props)
+        vol = compute.load_volume(props)
     except (ValueError, OSError, ImportError) as exc:
         _report(props, exc)
         if state.good_source is not None:
             with suspended():
                 props.dataset, props.filepath = state.good_source
         return
-    if props.dataset != "FILE":
-        apply_recommended_transfer_function(props, props.dataset)
+    # the user's table for this grid if they edited one before, else its recommended one
+    try:
+        table.switch_table(props, table.dataset_key(props),
+                           lambda: table.default_rows(props, vol))
+    except ValueError as exc:  # a remembered table the core refuses: use the default
+        _report(props, exc)
+        table.set_rows(props, table.default_rows(props, vol), active=0)
+    ramp_sync.push(props)
+    if is_set_up(scene):
+        update_scene(scene)
+    elif props.last_error:
+        props.last_error = ""
+
+
+def use_volume_file(scene, path, dims=None, dtype=None, spacing=None, volume=None):
+    """Show the volume file ``path`` (raw fields as given), e.g. after the Open operator.
+
+    ``volume``, when given, is the file already loaded (by the background loader),
+    so it is not read again. Returns True when the scene now shows the file.
+    """
+    props = scene.raycast
+    with suspended():
+        props.file_dims = tuple(int(v) for v in dims) if dims else (0, 0, 0)
+        props.file_dtype = dtype or "AUTO"
+        props.file_spacing = tuple(float(v) for v in spacing) if spacing else (0.0, 0.0, 0.0)
+        props.dataset = "FILE"
+        props.filepath = path
+        props.last_error = ""
+    if volume is not None:
+        compute.remember_volume(props, volume)
+    dataset_changed(scene)
+    return props.dataset == "FILE" and props.filepath == path and not props.last_error
+
+
+def table_changed(scene):
+    """A table row was edited: show it on the Color Ramp and recast."""
+    if _suspend:
+        return
+    ramp_sync.push(scene.raycast)
+    settings_changed(scene)
+
+
+def table_replaced(scene):
+    """The whole table was rewritten (preset, file, suggestion): the ramp follows, recast."""
+    ramp_sync.push(scene.raycast)
     if is_set_up(scene):
         update_scene(scene)
 
@@ -265,11 +376,23 @@ def selection_changed(scene):
 
 
 def _apply_selection(scene):
-    index = _selected_index(scene.raycast)
+    props = scene.raycast
+    index = _selected_index(props)
     for role in ("rays", "samples"):
         ob = sc.find_object(scene, role)
         if ob is not None:
             sc.set_modifier_inputs(ob, {"Selected Pixel": index})
+    with suspended():  # a new ray's calculation starts at its first page and sub-ray
+        if props.ray_table_page:
+            props.ray_table_page = 0
+        if props.selected_sub_ray:
+            props.selected_sub_ray = 0
+    f = _state(scene).frame
+    if f is not None:  # frame the selected pixel in the render preview
+        try:
+            preview_image.write_preview(scene, f)
+        except (ValueError, RuntimeError, TypeError) as exc:
+            print(f"Virtual Ray Caster: the render preview could not be written: {exc}")
 
 
 def select_pixel(scene, row, col):
@@ -296,6 +419,17 @@ def selected_records(scene):
         return []
     f = frame(scene)
     return f.records_of(props.selected_row, props.selected_col) if f is not None else []
+
+
+def cached_selected_records(scene):
+    """:func:`selected_records` from the last cast only (never casts: safe in draw())."""
+    props = scene.raycast
+    f = _state(scene).frame
+    if f is None or _selected_index(props) < 0:
+        return []
+    if (f.width, f.height) != (props.screen_width, props.screen_height):
+        return []
+    return f.records_of(props.selected_row, props.selected_col)
 
 
 # -- handlers -------------------------------------------------------------------------------
@@ -328,6 +462,19 @@ def _on_load_post(*_args):
     _STATES.clear()
     compute.clear_cache()
     volume_object.clear_cache()
+    histogram_image.clear_cache()
+    ramp_sync.forget()
+    # a job of the file before (its modal operator is gone) must not block the operators
+    from . import loader
+    for job in loader.jobs.values():
+        job.cancel()
+    loader.jobs.clear()
+    for scene in bpy.data.scenes:  # saved while loading or rendering: not any more
+        p = getattr(scene, "raycast", None)
+        if p is not None and (p.loading or p.rendering or p.load_progress or p.render_progress):
+            with suspended():
+                p.loading = p.rendering = False
+                p.load_progress = p.render_progress = 0.0
     # .vdb files live in the session's temp folder: write them again
     for scene in bpy.data.scenes:
         if hasattr(scene, "raycast") and scene.raycast.show_volume and is_set_up(scene):
@@ -338,6 +485,7 @@ def _on_load_post(*_args):
 def _on_undo(*_args):
     # undo restored older geometry and settings: recast from them when next asked
     _STATES.clear()
+    ramp_sync.forget()
 
 
 _HANDLERS = ((bpy.app.handlers.depsgraph_update_post, _on_depsgraph_update),
@@ -365,3 +513,4 @@ def unregister():
     _STATES.clear()
     compute.clear_cache()
     volume_object.clear_cache()
+    histogram_image.clear_cache()

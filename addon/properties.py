@@ -14,7 +14,11 @@ from bpy.props import (BoolProperty, CollectionProperty, EnumProperty, FloatProp
 from . import live
 from . import raycast_core as rc
 
-__all__ = ["TransferFunctionRow", "RayCastingSettings", "classes", "DATASETS"]
+__all__ = ["TransferFunctionRow", "SavedTableRow", "SavedTable", "RayCastingSettings", "classes",
+           "DATASETS", "DTYPES", "TUTORIAL_STEPS", "RayCasterPreferences", "local_volumes"]
+
+#: Steps of the tutorial (``tutorial_step`` runs from 0 to TUTORIAL_STEPS - 1).
+TUTORIAL_STEPS = 16
 
 
 def _stable_id(identifier):
@@ -53,12 +57,28 @@ def _dataset_changed(self, context):
 
 
 def _filepath_changed(self, context):
+    if live.is_suspended():
+        return
+    if any(self.file_dims) or self.file_dtype != "AUTO" or any(self.file_spacing):
+        # a path typed in: the raw fields given for the file before do not apply to it
+        with live.suspended():
+            self.file_dims, self.file_dtype, self.file_spacing = (0, 0, 0), "AUTO", (0, 0, 0)
     if self.dataset == "FILE":  # the path matters only when the grid comes from a file
         live.dataset_changed(self.id_data)
 
 
 def _selection_changed(self, context):
     live.selection_changed(self.id_data)
+
+
+def _row_changed(self, context):
+    # the Color Ramp editor shows the same rows; then recast
+    live.table_changed(self.id_data)
+
+
+def _tutorial_step_changed(self, context):
+    from . import tutorial
+    tutorial.step_changed(self.id_data)
 
 
 def _volume_toggled(self, context):
@@ -70,11 +90,33 @@ class TransferFunctionRow(bpy.types.PropertyGroup):
 
     density: FloatProperty(
         name="Density", description="The density this row's colour belongs to",
-        min=0.0, max=1.0, default=0.0, precision=3, update=_changed)
+        min=0.0, max=1.0, default=0.0, precision=3, update=_row_changed)
     color: FloatVectorProperty(
         name="Color", description="The RGBA colour of this density; alpha is its opacity",
         subtype="COLOR", size=4, min=0.0, max=1.0, default=(1.0, 1.0, 1.0, 1.0),
-        update=_changed)
+        update=_row_changed)
+
+
+class SavedTableRow(bpy.types.PropertyGroup):
+    """A row of a remembered table (no callbacks: it is not the table in use)."""
+
+    density: FloatProperty(name="Density", min=0.0, max=1.0, precision=3)
+    color: FloatVectorProperty(name="Color", subtype="COLOR", size=4, min=0.0, max=1.0,
+                               default=(1.0, 1.0, 1.0, 1.0))
+
+
+class SavedTable(bpy.types.PropertyGroup):
+    """The user's table for one voxel grid, kept while another grid is shown."""
+
+    key: StringProperty(name="Voxel Grid", description="The dataset name, or file:<path>")
+    rows: CollectionProperty(type=SavedTableRow)
+
+
+#: Stored types of a raw file ("AUTO": from its sidecar or its name).
+DTYPES = [("AUTO", "From File", "From the JSON sidecar next to the file, else its name "
+           "(e.g. engine_256x256x128_uint8.raw)")] + [
+    (t, t, f"Voxels stored as {t}") for t in ("uint8", "int8", "uint16", "int16", "uint32",
+                                              "int32", "float16", "float32", "float64")]
 
 
 class RayCastingSettings(bpy.types.PropertyGroup):
@@ -87,6 +129,21 @@ class RayCastingSettings(bpy.types.PropertyGroup):
     filepath: StringProperty(
         name="File Path", description="A volume file (.raw, .raw.gz, .npy, .vdb), used when "
         "Voxel Grid is From File", subtype="FILE_PATH", update=_filepath_changed)
+    file_dims: bpy.props.IntVectorProperty(
+        name="Dimensions", description="Voxels along x, y and z of a raw file (0: from its "
+        "sidecar or name)", size=3, min=0, default=(0, 0, 0))
+    file_dtype: EnumProperty(
+        name="Data Type", description="How a raw file stores its voxels", items=DTYPES,
+        default="AUTO")
+    file_spacing: FloatVectorProperty(
+        name="Spacing", description="Voxel size along x, y and z (0: from the file)", size=3,
+        min=0.0, default=(0.0, 0.0, 0.0), precision=4)
+    loading: BoolProperty(
+        name="Loading", description="A volume file is being loaded (Esc cancels)",
+        default=False, options={"SKIP_SAVE"})
+    load_progress: FloatProperty(
+        name="Loading", description="How much of the volume file has been read",
+        min=0.0, max=1.0, default=0.0, subtype="FACTOR", options={"SKIP_SAVE"})
 
     # -- ray casting
     method: EnumProperty(
@@ -137,6 +194,11 @@ class RayCastingSettings(bpy.types.PropertyGroup):
         type=TransferFunctionRow, name="Transfer Function",
         description="The colour lookup table: density to RGBA, interpolated between rows")
     transfer_function_index: IntProperty(name="Active Row", default=0, min=0)
+    saved_tables: CollectionProperty(
+        type=SavedTable, name="Saved Tables",
+        description="The user's table of every voxel grid shown before, restored on return")
+    table_owner: StringProperty(
+        name="Table Of", description="The voxel grid the current table belongs to")
 
     # -- pixel screen
     screen_width: IntProperty(
@@ -177,6 +239,73 @@ class RayCastingSettings(bpy.types.PropertyGroup):
         min=-1, max=31, default=-1, update=_selection_changed)
     last_error: StringProperty(
         name="Last Error", description="Why the last update failed (empty when it worked)")
+    selected_sub_ray: IntProperty(
+        name="Sub-Ray", description="Which of the selected pixel's supersampling rays the "
+        "ray calculation shows", min=0, max=15, default=0)
+
+    # -- render image
+    render_width: IntProperty(
+        name="Width", description="Width of the rendered image in pixels", min=8, max=4096,
+        default=400)
+    render_height: IntProperty(
+        name="Height", description="Height of the rendered image in pixels", min=8,
+        max=4096, default=400)
+    render_save_png: BoolProperty(
+        name="Save PNG", description="Also write the rendered image to a PNG file",
+        default=False)
+    render_filepath: StringProperty(
+        name="PNG File", description="Where Render Image writes the PNG ('//' is the "
+        ".blend's folder)", subtype="FILE_PATH", default="//ray_casting_render.png")
+    rendering: BoolProperty(
+        name="Rendering", description="An image is being rendered (Esc cancels)",
+        default=False, options={"SKIP_SAVE"})
+    render_progress: FloatProperty(
+        name="Rendering", description="How much of the image has been rendered", min=0.0,
+        max=1.0, default=0.0, subtype="FACTOR", options={"SKIP_SAVE"})
+    render_count: IntProperty(
+        name="Images Rendered", description="Images rendered in this file", min=0, default=0)
+
+    # -- ray calculation
+    ray_table_page: IntProperty(
+        name="Page", description="Which page of the selected ray's samples the table shows",
+        min=0, default=0)
+    ray_table_rows: IntProperty(
+        name="Rows per Page", description="Samples per page of the ray calculation table",
+        min=4, max=64, default=12)
+
+    # -- tutorial
+    tutorial_step: IntProperty(
+        name="Tutorial Step", description="The tutorial step shown", min=0,
+        max=TUTORIAL_STEPS - 1, default=0, update=_tutorial_step_changed)
+    tutorial_baseline: StringProperty(
+        name="Tutorial Baseline", description="The settings when the step began (JSON): a "
+        "task is done once they changed as it asks")
+    tutorial_done: IntProperty(
+        name="Tutorial Tasks Done", description="One bit per step whose task was done",
+        min=0, default=0)
 
 
-classes = (TransferFunctionRow, RayCastingSettings)
+class RayCasterPreferences(bpy.types.AddonPreferences):
+    """Where the Local Volumes menu looks for real scans."""
+
+    bl_idname = __package__
+
+    data_dir: StringProperty(
+        name="Local Volumes Folder", description="A folder of raw volume files with JSON "
+        "sidecars (dims_xyz, dtype, files), listed under Local Volumes. Empty: the folder "
+        "named by the RAYCAST_DATA environment variable", subtype="DIR_PATH")
+
+    def draw(self, context):
+        self.layout.prop(self, "data_dir")
+
+
+def local_volumes(context=None):
+    """The real volumes of the Local Volumes menu (the preference's folder, else the core's)."""
+    context = context or bpy.context
+    addon = context.preferences.addons.get(__package__) if context.preferences else None
+    folder = getattr(addon.preferences, "data_dir", "") if addon is not None else ""
+    return rc.datasets.local_volumes(bpy.path.abspath(folder) if folder else None)
+
+
+classes = (TransferFunctionRow, SavedTableRow, SavedTable, RayCastingSettings,
+           RayCasterPreferences)

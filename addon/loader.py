@@ -1,0 +1,158 @@
+"""Loading volume files with a progress bar that can be cancelled, and jobs run in a thread.
+
+:func:`load_volume_file` is a plain function (no Blender data is touched, so it runs
+in a background thread): it streams the file once in chunks, reporting the fraction
+read and checking ``cancel()`` between chunks, then hands it to the core's
+``load_volume`` (which reads it again from the operating system's file cache, checks
+its size against dims and dtype and gives the clear errors). In the GUI the Open
+operator runs it in a :class:`Job` on a timer, so the UI stays responsive; headless
+it runs synchronously.
+
+(The core reads a file in one go; with ``progress`` and ``cancel`` arguments in
+``rc.load_volume`` the streaming pass would not be needed.)
+"""
+
+import gzip
+import os
+import threading
+import zlib
+
+from . import raycast_core as rc
+
+__all__ = ["BIG_FILE_BYTES", "LoadCancelled", "is_big", "load_volume_file", "Job", "jobs"]
+
+#: Files larger than this load in the background with a progress bar (GUI only).
+BIG_FILE_BYTES = 10 * 1024 * 1024
+_CHUNK = 1 << 22
+#: Share of the progress bar for streaming the file (the rest is the core's decoding).
+_STREAM_SHARE = 0.9
+
+
+class LoadCancelled(Exception):
+    """Raised by :func:`load_volume_file` when its ``cancel`` callback returns True."""
+
+
+def is_big(path):
+    """Whether a file is big enough to deserve a progress bar (over :data:`BIG_FILE_BYTES`)."""
+    try:
+        return os.path.getsize(path) > BIG_FILE_BYTES
+    except OSError:
+        return False
+
+
+def _check(cancel):
+    if cancel is not None and cancel():
+        raise LoadCancelled("loading was cancelled")
+
+
+def _stream(path, progress, cancel):
+    """Read the file through once (decompressing .gz), reporting the fraction done."""
+    size = max(os.path.getsize(path), 1)
+    with open(path, "rb") as raw:
+        if path.lower().endswith(".gz"):
+            try:
+                with gzip.GzipFile(fileobj=raw) as gz:
+                    while gz.read(_CHUNK):
+                        _check(cancel)
+                        if progress:
+                            progress(_STREAM_SHARE * min(raw.tell() / size, 1.0))
+            except (OSError, EOFError, zlib.error):
+                return  # a broken archive: the core says what is wrong with it
+        else:
+            buf = bytearray(_CHUNK)
+            while raw.readinto(buf):
+                _check(cancel)
+                if progress:
+                    progress(_STREAM_SHARE * min(raw.tell() / size, 1.0))
+
+
+def load_volume_file(path, progress=None, cancel=None, **kwargs):
+    """Load a volume file (``rc.load_volume(path, **kwargs)``) with progress and cancel.
+
+    Parameters
+    ----------
+    path : str
+    progress : callable, optional
+        Called with the fraction done, 0.0 up to 1.0 (from the loading thread).
+    cancel : callable, optional
+        Polled between chunks; returning True stops with :class:`LoadCancelled`.
+    **kwargs
+        ``dims``, ``dtype``, ``spacing``... for ``rc.load_volume``.
+
+    Returns
+    -------
+    raycast_core.Volume
+
+    Raises
+    ------
+    LoadCancelled, FileNotFoundError, ValueError, ImportError
+        The core's errors name the file and say what is wrong.
+    """
+    path = os.fspath(path)
+    if progress:
+        progress(0.0)
+    if not os.path.isfile(path):
+        raise FileNotFoundError(f"volume file not found: {path}")
+    _check(cancel)
+    _stream(path, progress, cancel)
+    _check(cancel)
+    vol = rc.load_volume(path, **kwargs)
+    _check(cancel)
+    if progress:
+        progress(1.0)
+    return vol
+
+
+class Job:
+    """``fn(*args, progress=..., cancel=..., **kwargs)`` run in a daemon thread.
+
+    ``progress`` (0..1), ``done``, ``result`` and ``error`` are read from the main
+    thread (a modal operator's timer); :meth:`cancel` asks the function to stop.
+    """
+
+    def __init__(self, fn, *args, **kwargs):
+        self._fn, self._args, self._kwargs = fn, args, kwargs
+        self._cancel = threading.Event()
+        self._done = threading.Event()
+        self._thread = None
+        self.progress = 0.0
+        self.result = None
+        self.error = None
+
+    def _set_progress(self, fraction):
+        self.progress = float(fraction)
+
+    def run(self):
+        """Run the function in the calling thread (also what the thread does)."""
+        try:
+            self.result = self._fn(*self._args, progress=self._set_progress,
+                                   cancel=self._cancel.is_set, **self._kwargs)
+        except BaseException as exc:  # handed to the main thread, which reports it
+            self.error = exc
+        finally:
+            self._done.set()
+        return self
+
+    def start(self):
+        self._thread = threading.Thread(target=self.run, daemon=True,
+                                        name="Virtual Ray Caster job")
+        self._thread.start()
+        return self
+
+    def cancel(self):
+        self._cancel.set()
+
+    @property
+    def cancelled(self):
+        return self._cancel.is_set()
+
+    @property
+    def done(self):
+        return self._done.is_set()
+
+    def wait(self, timeout=None):
+        return self._done.wait(timeout)
+
+
+#: The running jobs by kind ("load", "render"): the panels show them, Cancel stops them.
+jobs = {}

@@ -1,0 +1,141 @@
+"""The render preview (the pixel screen as an image) and the rendered image, as Blender images.
+
+The preview shows each pixel of the pixel screen as a block of ``scale`` x ``scale``
+image pixels (so the Image Editor and the sidebar show it enlarged, with sharp edges),
+the selected pixel framed. It is rewritten after every recast. Clicking it in an Image
+Editor selects a pixel: :func:`uv_to_pixel` maps the click (image UV, v up) to
+``(row, col)`` with row 0 at the top, as the core numbers pixels.
+
+Images are 8-bit sRGB, so their pixel values are the core's colours exactly, as in the
+PNG files the core writes (and the numbers of the ray calculation table).
+"""
+
+import os
+import tempfile
+
+import bpy
+import numpy as np
+
+from . import icons
+
+__all__ = ["PREVIEW_NAME", "RENDER_NAME", "preview_scale", "preview_pixels", "uv_to_pixel",
+           "region_to_pixel", "find_image", "write_image", "write_preview", "write_render",
+           "save_png", "resolve_path", "PREVIEW_ICON"]
+
+PREVIEW_NAME = "Ray Casting Preview"
+RENDER_NAME = "Ray Casting Render"
+PREVIEW_ICON = "render_preview"
+_FRAME = np.array([1.0, 0.8, 0.0, 1.0], np.float32)  # the selected pixel's frame
+
+
+def preview_scale(width, height, target=256):
+    """Image pixels per screen pixel: the longer side about ``target`` pixels, at least 1."""
+    return max(1, int(target) // max(int(width), int(height), 1))
+
+
+def preview_pixels(pixel_colors, selected=None, scale=None):
+    """The preview image (H*s, W*s, 4), row 0 at the top, opaque.
+
+    ``pixel_colors`` is (H, W, 4) (the pixel's colour over the background, alpha O);
+    ``selected`` an optional (row, col) to frame.
+    """
+    px = np.asarray(pixel_colors, np.float32)
+    H, W = px.shape[:2]
+    s = scale or preview_scale(W, H)
+    img = np.repeat(np.repeat(px, s, axis=0), s, axis=1).copy()
+    img[..., 3] = 1.0
+    np.clip(img, 0.0, 1.0, out=img)
+    if selected is not None:
+        r, c = selected
+        if 0 <= r < H and 0 <= c < W:
+            t = max(1, s // 8)
+            y0, x0 = r * s, c * s
+            block = img[y0:y0 + s, x0:x0 + s]
+            block[:t] = block[-t:] = _FRAME
+            block[:, :t] = block[:, -t:] = _FRAME
+    return img
+
+
+def uv_to_pixel(u, v, width, height):
+    """The pixel (row, col) under image coordinates (u, v) (0..1, v up), or None outside."""
+    if not (0.0 <= u < 1.0 and 0.0 <= v < 1.0):
+        return None
+    col = min(int(u * width), width - 1)
+    row = min(int((1.0 - v) * height), height - 1)
+    return row, col
+
+
+def region_to_pixel(view2d, x, y, width, height):
+    """The pixel under region coordinates (x, y) of an Image Editor showing the preview."""
+    u, v = view2d.region_to_view(x, y)
+    return uv_to_pixel(u, v, width, height)
+
+
+def find_image(role):
+    for img in bpy.data.images:
+        if img.get("raycast_role") == role and img.library is None:
+            return img
+    return None
+
+
+def write_image(name, role, pixels_top_down):
+    """Write (h, w, 4) pixels (row 0 at the top) into the image of ``role`` (made once)."""
+    px = np.asarray(pixels_top_down, np.float32)
+    h, w = px.shape[:2]
+    img = find_image(role)
+    if img is None:
+        img = bpy.data.images.new(name, w, h, alpha=True, float_buffer=False)
+        img["raycast_role"] = role
+    elif tuple(img.size) != (w, h):
+        if img.source != "GENERATED" and img.packed_file is None:
+            img.source = "GENERATED"
+        img.scale(w, h)
+    flat = np.ascontiguousarray(px[::-1]).reshape(-1)
+    img.pixels.foreach_set(flat)
+    img.update()
+    return img
+
+
+def write_preview(scene, frame):
+    """Rewrite the render preview from a cast frame (and its sidebar icon)."""
+    p = scene.raycast
+    sel = (p.selected_row, p.selected_col)
+    px = preview_pixels(frame.pixel_colors, sel)
+    img = write_image(PREVIEW_NAME, "preview", px)
+    icons.set_image(PREVIEW_ICON, px)
+    return img
+
+
+def write_render(pixels):
+    """Put a rendered (H, W, 4) image (row 0 at the top) into the "Ray Casting Render" image."""
+    px = np.clip(np.asarray(pixels, np.float32), 0.0, 1.0)
+    return write_image(RENDER_NAME, "render", px)
+
+
+def resolve_path(path):
+    """An absolute path; '//' is the .blend's folder, or the temp folder for an unsaved file."""
+    if path.startswith("//") and not bpy.data.filepath:
+        return os.path.join(tempfile.gettempdir(), path[2:])
+    return os.path.abspath(bpy.path.abspath(path))
+
+
+def save_png(img, path):
+    """Write a Blender image to a PNG file (its 8-bit values as they are). Returns the path."""
+    path = resolve_path(path)
+    if not path.lower().endswith(".png"):
+        path += ".png"
+    os.makedirs(os.path.dirname(path) or ".", exist_ok=True)
+    # a fresh image with the same pixels (Image.copy() would regenerate a blank one), so the
+    # original stays a generated image, free of the file
+    w, h = img.size
+    buf = np.empty(w * h * 4, np.float32)
+    img.pixels.foreach_get(buf)
+    copy = bpy.data.images.new(img.name + " (PNG)", w, h, alpha=True, float_buffer=False)
+    try:
+        copy.pixels.foreach_set(buf)
+        copy.filepath_raw = path
+        copy.file_format = "PNG"
+        copy.save()
+    finally:
+        bpy.data.images.remove(copy)
+    return path

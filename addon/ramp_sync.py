@@ -1,0 +1,227 @@
+"""The graph-style table editor: Blender's own Color Ramp showing the table's rows as stops.
+
+The ramp lives on a Color Ramp node in a helper shader node group (role ``tf_ramp``,
+kept with a fake user so the .blend keeps it); the panel draws it with
+``template_color_ramp``. Both ways are kept in step:
+
+* table -> ramp (:func:`push`): after every table change (row edits, presets, loading,
+  suggesting, a new voxel grid);
+* ramp -> table (:func:`pull`): when the ramp differs from what was last written to it,
+  the user edited it: its stops become the table's rows. Edits of a ramp fire no
+  property callback, so :func:`pull` runs from a message-bus subscription on
+  Color Ramp stops and from the panel's draw (which schedules it on a timer, as
+  draw() may not write data).
+
+Rows with equal keys (a step) are shown as stops 1e-4 apart; stops the user did not
+touch give back their rows exactly, so steps survive editing other stops. A table of
+more than 32 rows (the most a Color Ramp holds) is shown resampled and is not
+written back (:func:`ramp_is_partial`).
+"""
+
+import bpy
+import numpy as np
+
+from . import nodes
+from . import raycast_core as rc
+
+__all__ = ["ROLE", "NODE_NAME", "find_ramp", "ensure_ramp", "ramp_rows", "push", "pull",
+           "needs_pull", "schedule_pull", "ramp_is_partial", "forget", "register", "unregister"]
+
+ROLE = "tf_ramp"
+NODE_NAME = "Transfer Function"
+_TOL = 1e-6
+#: node group session_uid -> (signature written, rows it was written from)
+_WRITTEN = {}
+_OWNER = object()
+_pending = False
+
+
+def _group():
+    return nodes.find_by_role(bpy.data.node_groups, ROLE)
+
+
+def find_node():
+    """The Color Ramp node of the helper node group, or None when there is none yet."""
+    group = _group()
+    if group is None:
+        return None
+    return group.nodes.get(NODE_NAME)
+
+
+def find_ramp():
+    node = find_node()
+    return node.color_ramp if node is not None else None
+
+
+def ensure_ramp(props=None):
+    """Make the helper node group and its Color Ramp (once); show the table if given."""
+    group = _group()
+    if group is None:
+        group = bpy.data.node_groups.new("Ray Casting Transfer Function", "ShaderNodeTree")
+        group["raycast_role"] = ROLE
+        group.use_fake_user = True
+    node = group.nodes.get(NODE_NAME)
+    if node is None:
+        node = group.nodes.new("ShaderNodeValToRGB")
+        node.name = node.label = NODE_NAME
+    if props is not None:
+        push(props, force=True)
+    return node.color_ramp
+
+
+def _signature(ramp):
+    return tuple((float(e.position), tuple(float(c) for c in e.color)) for e in ramp.elements)
+
+
+def _same(a, b):
+    if len(a) != len(b):
+        return False
+    for (pa, ca), (pb, cb) in zip(a, b):
+        if abs(pa - pb) > _TOL or any(abs(x - y) > _TOL for x, y in zip(ca, cb)):
+            return False
+    return True
+
+
+def _table_rows(props):
+    rows = [(float(r.density), tuple(float(c) for c in r.color)) for r in props.transfer_function]
+    return sorted(rows, key=lambda r: r[0])  # stable, as the core sorts
+
+
+def _stops_for(rows):
+    """The ramp stops showing ``rows``: (positions, colours), at most 32."""
+    if len(rows) > nodes.MAX_RAMP_STOPS:
+        tf = rc.TransferFunction(rows)
+        keys = np.linspace(0.0, 1.0, nodes.MAX_RAMP_STOPS, dtype=np.float32)
+        return [float(k) for k in keys], [tuple(float(v) for v in c) for c in tf(keys)]
+    return [r[0] for r in rows], [r[1] for r in rows]
+
+
+def ramp_is_partial(props):
+    """True when the table has more rows than a Color Ramp holds (the ramp is a preview)."""
+    return len(props.transfer_function) > nodes.MAX_RAMP_STOPS
+
+
+def push(props, force=False):
+    """Show the table on the ramp (if the ramp exists). Returns True when the ramp changed."""
+    node = find_node()
+    if node is None or not len(props.transfer_function):
+        return False
+    ramp = node.color_ramp
+    rows = _table_rows(props)
+    keys, colors = _stops_for(rows)
+    uid = node.id_data.session_uid
+    current = _signature(ramp)
+    if not force and uid in _WRITTEN and _same(current, _WRITTEN[uid][0]) \
+            and _WRITTEN[uid][1] == rows and ramp.interpolation == "LINEAR":
+        return False
+    nodes.set_color_ramp(ramp, keys, colors)
+    _WRITTEN[uid] = (_signature(ramp), rows)
+    return True
+
+
+def needs_pull(props):
+    """Whether the ramp was edited since it was last written (read-only: safe in draw())."""
+    node = find_node()
+    if node is None:
+        return False
+    written = _WRITTEN.get(node.id_data.session_uid)
+    if written is None:
+        return True  # after loading a file or undo: compare once
+    return not _same(_signature(node.color_ramp), written[0])
+
+
+def rows_from_ramp(ramp, written=None):
+    """The table rows a ramp's stops stand for.
+
+    Stops equal to the ones written from ``written`` (signature, rows) give back those
+    rows exactly (so steps and exact keys survive); edited stops give their own.
+    """
+    sig = _signature(ramp)
+    if written is not None and len(written[1]) <= nodes.MAX_RAMP_STOPS:
+        old_sig, old_rows = written
+        out = []
+        for i, (pos, col) in enumerate(sig):
+            if i < len(old_sig) and i < len(old_rows) and _same([(pos, col)], [old_sig[i]]):
+                out.append(old_rows[i])
+            else:
+                out.append((min(max(pos, 0.0), 1.0), tuple(min(max(c, 0.0), 1.0) for c in col)))
+        return out
+    return [(min(max(p, 0.0), 1.0), tuple(min(max(c, 0.0), 1.0) for c in col)) for p, col in sig]
+
+
+def pull(scene):
+    """If the ramp was edited, make its stops the table's rows and recast.
+
+    Returns True when the table changed. Right after a file load or undo (nothing
+    written yet this session) the table wins: the ramp is rewritten from it.
+    """
+    from . import live, table
+    props = scene.raycast
+    node = find_node()
+    if node is None or not len(props.transfer_function):
+        return False
+    uid = node.id_data.session_uid
+    ramp = node.color_ramp
+    written = _WRITTEN.get(uid)
+    if written is None:
+        push(props, force=True)
+        return False
+    if _same(_signature(ramp), written[0]):
+        return False
+    if ramp_is_partial(props) and written[1] == _table_rows(props):
+        # a resampled preview of a long table: never written back over the table
+        push(props, force=True)
+        return False
+    rows = rows_from_ramp(ramp, written)
+    if not _same(rows, _table_rows(props)):
+        table.set_rows(props, rows)
+    if ramp.interpolation != "LINEAR":
+        ramp.interpolation = "LINEAR"  # the table interpolates linearly
+    _WRITTEN[uid] = (_signature(ramp), _table_rows(props))
+    live.settings_changed(scene)
+    return True
+
+
+def forget():
+    """Forget what was written (file loaded, undo): the next check compares afresh."""
+    _WRITTEN.clear()
+
+
+def _pull_now():
+    global _pending
+    _pending = False
+    scene = getattr(bpy.context, "scene", None)
+    if scene is not None and hasattr(scene, "raycast"):
+        try:
+            pull(scene)
+        except (ValueError, RuntimeError, ReferenceError) as exc:
+            print(f"Virtual Ray Caster: the Color Ramp could not be read: {exc}")
+    return None
+
+
+def schedule_pull():
+    """Pull on the next event loop tick (from draw(), where data may not be written)."""
+    global _pending
+    if not _pending:
+        _pending = True
+        bpy.app.timers.register(_pull_now, first_interval=0.0)
+
+
+def _on_ramp_message(*_args):
+    schedule_pull()
+
+
+def register():
+    for key in ((bpy.types.ColorRampElement, "position"), (bpy.types.ColorRampElement, "color"),
+                (bpy.types.ColorRamp, "elements"), (bpy.types.ColorRamp, "interpolation")):
+        bpy.msgbus.subscribe_rna(key=key, owner=_OWNER, args=(), notify=_on_ramp_message,
+                                 options={"PERSISTENT"})
+
+
+def unregister():
+    global _pending
+    bpy.msgbus.clear_by_owner(_OWNER)
+    if bpy.app.timers.is_registered(_pull_now):
+        bpy.app.timers.unregister(_pull_now)
+    _pending = False
+    _WRITTEN.clear()

@@ -1,0 +1,374 @@
+"""The tutorial: the thesis's 16 steps, written for this add-on, with Back and Next.
+
+Each :class:`Step` has a title, its text, and optionally a task with a completion
+rule: a plain function ``rule(scene, base) -> bool`` of the scene's state and of
+``base``, a snapshot of the settings taken when the step began (:func:`snapshot`), so
+"change the sample distance" is done once it differs from what it was. A done task
+is remembered (one bit per step in ``scene.raycast.tutorial_done``) by
+:func:`update_progress`, which a timer runs in the GUI and Next runs too.
+
+Where the thesis's text was wrong (the accumulate formula without o_n, the opacity
+cutoff applying to 'first', samples spaced L / (n - 1), ...) the text says what the
+add-on does.
+"""
+
+import json
+from dataclasses import dataclass
+from typing import Callable, Optional
+
+import bpy
+from bpy.props import IntProperty
+
+from .properties import TUTORIAL_STEPS
+
+__all__ = ["Step", "STEPS", "snapshot", "baseline", "is_done", "task_done", "update_progress",
+           "step_changed", "classes", "register", "unregister", "wrap"]
+
+
+def _live():
+    from . import live
+    return live
+
+
+def _key(p):
+    from . import table
+    return table.dataset_key(p)
+
+
+def snapshot(scene):
+    """The settings the tasks compare against, as plain JSON-able values."""
+    p = scene.raycast
+    return {
+        "set_up": bool(_live().is_set_up(scene)),
+        "dataset": _key(p),
+        "sample_distance": round(float(p.sample_distance), 6),
+        "rows": [[round(float(r.density), 6), [round(float(c), 6) for c in r.color]]
+                 for r in p.transfer_function],
+        "method": p.method,
+        "density_matching_value": round(float(p.density_matching_value), 6),
+        "selected": [p.selected_row, p.selected_col],
+        "render_count": int(p.render_count),
+        "animate": bool(p.animate),
+        "show_opacity": bool(p.show_opacity),
+        "early_ray_termination": bool(p.early_ray_termination),
+    }
+
+
+def baseline(scene):
+    """The snapshot taken when the current step began (None if there is none yet)."""
+    text = scene.raycast.tutorial_baseline
+    if not text:
+        return None
+    try:
+        return json.loads(text)
+    except ValueError:
+        return None
+
+
+# -- the rules ------------------------------------------------------------------------------
+def _changed(field):
+    def rule(scene, base):
+        return base is not None and snapshot(scene)[field] != base[field]
+    return rule
+
+
+def _set_up(scene, base):
+    return _live().is_set_up(scene)
+
+
+def _rendered(scene, base):
+    return base is not None and scene.raycast.render_count > base["render_count"]
+
+
+def _animating(scene, base):
+    return bool(scene.raycast.animate)
+
+
+def _show_opacity(scene, base):
+    return bool(scene.raycast.show_opacity)
+
+
+def _accumulate_ert(scene, base):
+    p = scene.raycast
+    return p.method == "accumulate" and p.early_ray_termination
+
+
+def _method(name):
+    def rule(scene, base):
+        return scene.raycast.method == name
+    return rule
+
+
+def _first_with_new_y(scene, base):
+    p = scene.raycast
+    return (p.method == "first" and base is not None
+            and abs(p.density_matching_value - base["density_matching_value"]) > 1e-6)
+
+
+def _table_grew_or_changed(scene, base):
+    if base is None:
+        return False
+    rows = snapshot(scene)["rows"]
+    return len(rows) != len(base["rows"]) or rows != base["rows"]
+
+
+def _colour_changed(scene, base):
+    if base is None:
+        return False
+    now = [r[1] for r in snapshot(scene)["rows"]]
+    return now != [r[1] for r in base["rows"]]
+
+
+def _ray_selected(scene, base):
+    p = scene.raycast
+    if not (0 <= p.selected_row < p.screen_height and 0 <= p.selected_col < p.screen_width):
+        return False
+    if base is not None and [p.selected_row, p.selected_col] == base["selected"]:
+        return False
+    records = _live().cached_selected_records(scene)
+    return not records or any(r.hit for r in records)
+
+
+@dataclass(frozen=True)
+class Step:
+    title: str
+    text: str
+    task: str = ""
+    rule: Optional[Callable] = None
+
+
+STEPS = (
+    Step("Introduction",
+         "Welcome to Virtual Ray Caster. Volume ray casting turns a voxel grid - a 3-D grid "
+         "of densities, like a CT scan - into an image. For every pixel a ray leaves the "
+         "camera, takes samples inside the grid, turns each sample's density into a colour "
+         "with the transfer function, and composites those colours into the pixel's colour. "
+         "This tutorial shows each of these steps. Move with Next and Back; a step with a "
+         "task ticks it off when you have done it.",
+         "Press Set Up Ray Casting Scene (Voxel Grid panel).", _set_up),
+    Step("Rendering Images",
+         "The scene has a virtual camera, a pixel screen in front of it and one ray per "
+         "pixel. Each ray and its pixel have the ray's final composited colour. The Render "
+         "panel shows the pixel screen as the render preview. Render Image casts many more "
+         "rays (400 x 400 by default) for a sharp picture, and Open Image shows it in an "
+         "Image Editor. Fly to Virtual Camera looks through the camera.",
+         "Press Render Image (Render panel).", _rendered),
+    Step("Voxel Grids",
+         "The grey box is the voxel grid. It holds one density per voxel, from 0 (empty) to "
+         "1 (dense); each voxel fills a small box-shaped cell and its value sits at the "
+         "cell's centre. The box keeps the grid's proportions (its longest side is 2 units). "
+         "Move, rotate or scale it (G, R, S) and the rays are cast again. What is inside can "
+         "only be seen through the rays: in the render preview or a rendered image."),
+    Step("Select a Voxel Grid",
+         "The Voxel Grid menu holds the built-in grids; Local Volumes lists the real scans "
+         "found on this computer, and Open reads .raw, .raw.gz, .npy and .vdb files (a raw "
+         "file's dimensions and data type come from its name, such as "
+         "engine_256x256x128_uint8.raw, or from a JSON file next to it). Big files show a "
+         "loading bar that Esc cancels. A new grid loads its recommended transfer function; "
+         "a table you edited comes back when you return to its grid.",
+         "Choose another voxel grid.", _changed("dataset")),
+    Step("Getting a Sample",
+         "Inside the grid a ray takes samples a set distance apart: its path through the box "
+         "is cut into pieces of the sample distance (the last one may be shorter) and a "
+         "sample sits in the middle of each. A sample rarely falls on a voxel's centre, so "
+         "its density is trilinearly interpolated from the 8 voxels around it (at the border "
+         "the edge voxels are used; nothing is extrapolated). The spheres on the rays are "
+         "the samples, in their transfer function colour.",
+         "Turn on Animate Rays (Animation panel) and press Play to watch the samples being "
+         "taken.", _animating),
+    Step("Sample Distance",
+         "Distance Between Samples (Ray Casting panel) sets their spacing, from 0.005 to "
+         "0.5; between 0.1 and 0.4 the samples are easy to see. Slide it down carefully: "
+         "small values take many samples and can make Blender slow (the panel warns when "
+         "there are many). With Opacity Correction on, sample opacities are scaled to the "
+         "distance, so the image stays the same while the number of samples changes.",
+         "Change the Distance Between Samples.", _changed("sample_distance")),
+    Step("Colour Lookup Table 1",
+         "The transfer function is a colour lookup table: rows of a density and an RGBA "
+         "colour (A is the opacity), sorted by density. A sample's density is looked up "
+         "between the two rows around it and their colours are linearly interpolated; below "
+         "the first row the first colour holds, above the last row the last one. The list "
+         "in the Transfer Function panel is the table: edit a density, or click a colour to "
+         "change it.",
+         "Change the colour or alpha of a row.", _colour_changed),
+    Step("Colour Lookup Table 2",
+         "Add and remove rows with + and -; the arrows move a row's colour up or down. A "
+         "density typed out of order is sorted into place. The histogram counts the voxels "
+         "of each density: the top one all of them, the bottom one ignores densities under "
+         "0.07, where the empty space around an object hides the interesting peaks. The "
+         "orange lines are the table's rows. Suggest from Histogram puts a row on each main "
+         "peak, the Color Ramp is the same table as a graph, Presets hold the thesis's "
+         "tables, and tables can be saved and loaded as JSON.",
+         "Add a row, or let Suggest from Histogram make a table.", _table_grew_or_changed),
+    Step("Compositing Methods",
+         "Compositing combines a ray's sample colours, front to back, into its composited "
+         "colour C and opacity O. There are four methods: Accumulate, Average, Maximum and "
+         "First. In the formulas d is a sample's density, c and o its colour and opacity, C "
+         "and O the composited colour and opacity after n samples (C_0 = 0, O_0 = 0), f the "
+         "transfer function, T the termination, X the opacity cutoff and Y the density "
+         "matching value. Show Opacity draws rays and samples as transparent as they are, so "
+         "you see which samples count.",
+         "Turn on Show Opacity (Ray Casting panel).", _show_opacity),
+    Step("Accumulate",
+         "C_n = C_(n-1) + (1 - O_(n-1)) o_n c_n and O_n = O_(n-1) + (1 - O_(n-1)) o_n: each "
+         "sample adds its colour weighted by its own opacity and by the light still getting "
+         "through (the thesis left out the o_n). T = O_n >= X: once the opacity reaches the "
+         "Opacity Cutoff, later samples change nothing; the sample that reaches it still "
+         "counts. With Early Ray Termination on, sampling stops there and the drawn ray is "
+         "cut short.",
+         "With Accumulate, turn on Early Ray Termination.", _accumulate_ert),
+    Step("Average",
+         "C_n, O_n = f(mean of d_1 ... d_n): the colour of the mean density of all samples "
+         "so far (divided by n, not n - 1; each sample counts for the length it stands for, "
+         "which only matters for a ray's shorter last piece). The colour is premultiplied: "
+         "C = f.rgb x f.a and O = f.a. Average looks like an X-ray picture.",
+         "Set the Compositing Method to Average.", _method("average")),
+    Step("Maximum",
+         "C_n, O_n = f(max(d_1 ... d_n)): the colour of the highest density met so far, "
+         "compared with every earlier sample, not only the previous one (maximum intensity "
+         "projection). Premultiplied like Average. It shows the densest parts, such as "
+         "bones or the engine's metal.",
+         "Set the Compositing Method to Maximum.", _method("maximum")),
+    Step("First",
+         "C_n, O_n = f(Y) from the first sample whose density reaches the Density Matching "
+         "Value Y, or where the density crosses Y between two samples (so thin shells are "
+         "not missed); before that, and for rays that never reach Y, f(0). T is true from "
+         "that sample on. First shows the surface where the density equals Y, like an "
+         "iso-surface; the opacity cutoff plays no part in it.",
+         "Set the method to First and change the Density Matching Value.", _first_with_new_y),
+    Step("Change the Method",
+         "The same grid and table give very different pictures with each method. Switch "
+         "between them and compare the render preview or a rendered image: Accumulate shows "
+         "layers, Average a soft X-ray, Maximum the densest parts, First a surface.",
+         "Change the Compositing Method.", _changed("method")),
+    Step("Select a Ray and Read its Calculation",
+         "Click a pixel of the render preview in an Image Editor (Open Image > Render "
+         "Preview), or type its row and column in the Render panel. Its ray is highlighted "
+         "and the Ray Calculation panel shows the legend, the method's formulas and a table "
+         "with a row per sample: n, the density d, the sample's c & o, and C and O after it. "
+         "A Ray Termination row marks where T became true; after it C and O no longer "
+         "change. Long rays are split into pages; the table can be copied or saved as CSV.",
+         "Select a pixel whose ray hits the voxel grid.", _ray_selected),
+    Step("Free Play",
+         "That is all: now experiment. Try the real scans under Local Volumes or your own "
+         "files, turn on Show Volume to see the grid as a Blender volume, animate the rays "
+         "one after another (Animate Sequentially), supersample the pixels and draw their "
+         "sub-rays, or move the camera and the grid. Back returns to any step."),
+)
+
+assert len(STEPS) == TUTORIAL_STEPS
+
+
+def task_done(scene, index=None):
+    """Whether the task of a step (default: the current one) is done by the scene's state now."""
+    index = scene.raycast.tutorial_step if index is None else index
+    step = STEPS[index]
+    if step.rule is None:
+        return True
+    base = baseline(scene) if index == scene.raycast.tutorial_step else None
+    try:
+        return bool(step.rule(scene, base))
+    except (KeyError, TypeError, ValueError):
+        return False
+
+
+def is_done(scene, index=None):
+    """Whether a step's task was done (remembered, or done now)."""
+    index = scene.raycast.tutorial_step if index is None else index
+    return bool(scene.raycast.tutorial_done & (1 << index)) or task_done(scene, index)
+
+
+def step_changed(scene):
+    """A new step began: remember the settings its task compares against."""
+    scene.raycast.tutorial_baseline = json.dumps(snapshot(scene))
+
+
+def update_progress(scene):
+    """Remember the current step's task as done when it is. Returns True if it is done."""
+    p = scene.raycast
+    if not p.tutorial_baseline:
+        step_changed(scene)
+    i = p.tutorial_step
+    if p.tutorial_done & (1 << i):
+        return True
+    if STEPS[i].rule is not None and task_done(scene, i):
+        p.tutorial_done |= 1 << i
+        return True
+    return STEPS[i].rule is None
+
+
+def wrap(text, width):
+    """Lines of at most ``width`` characters (for labels)."""
+    import textwrap
+    return textwrap.wrap(text, max(12, int(width))) or [""]
+
+
+class RAYCAST_OT_tutorial_next(bpy.types.Operator):
+    """Go to the next step of the tutorial"""
+
+    bl_idname = "raycast.tutorial_next"
+    bl_label = "Next"
+    bl_options = {"REGISTER"}
+
+    def execute(self, context):
+        p = context.scene.raycast
+        update_progress(context.scene)
+        if p.tutorial_step >= len(STEPS) - 1:
+            return {"CANCELLED"}
+        p.tutorial_step += 1
+        return {"FINISHED"}
+
+
+class RAYCAST_OT_tutorial_back(bpy.types.Operator):
+    """Go back to the previous step of the tutorial"""
+
+    bl_idname = "raycast.tutorial_back"
+    bl_label = "Back"
+    bl_options = {"REGISTER"}
+
+    def execute(self, context):
+        p = context.scene.raycast
+        if p.tutorial_step <= 0:
+            return {"CANCELLED"}
+        p.tutorial_step -= 1
+        return {"FINISHED"}
+
+
+class RAYCAST_OT_tutorial_goto(bpy.types.Operator):
+    """Go to a step of the tutorial (0: the introduction)"""
+
+    bl_idname = "raycast.tutorial_goto"
+    bl_label = "Go to Step"
+    bl_options = {"REGISTER"}
+
+    step: IntProperty(name="Step", min=0, max=TUTORIAL_STEPS - 1, default=0)
+
+    def execute(self, context):
+        context.scene.raycast.tutorial_step = self.step
+        if self.step == 0:
+            context.scene.raycast.tutorial_done = 0
+        step_changed(context.scene)
+        return {"FINISHED"}
+
+
+classes = (RAYCAST_OT_tutorial_next, RAYCAST_OT_tutorial_back, RAYCAST_OT_tutorial_goto)
+
+
+def _poll():
+    scene = getattr(bpy.context, "scene", None)
+    if scene is not None and hasattr(scene, "raycast"):
+        try:
+            update_progress(scene)
+        except (AttributeError, ReferenceError, RuntimeError):
+            pass
+    return 0.5
+
+
+def register():
+    if not bpy.app.background and not bpy.app.timers.is_registered(_poll):
+        bpy.app.timers.register(_poll, first_interval=1.0, persistent=True)
+
+
+def unregister():
+    if bpy.app.timers.is_registered(_poll):
+        bpy.app.timers.unregister(_poll)

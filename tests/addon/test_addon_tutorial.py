@@ -1,0 +1,162 @@
+"""The tutorial: the thesis's 16 steps in order, Back and Next, and each task's completion rule
+(a plain function of the scene's state and of the settings when the step began)."""
+
+import importlib
+
+import pytest
+
+try:
+    import bpy
+except Exception as exc:  # not installed, or its libraries fail to load
+    pytest.skip(f"the add-on tests need Blender's Python module 'bpy' (pip install bpy==5.0.1): "
+                f"{exc}", allow_module_level=True)
+
+TITLES = ["Introduction", "Rendering Images", "Voxel Grids", "Select a Voxel Grid",
+          "Getting a Sample", "Sample Distance", "Colour Lookup Table 1",
+          "Colour Lookup Table 2", "Compositing Methods", "Accumulate", "Average", "Maximum",
+          "First", "Change the Method", "Select a Ray and Read its Calculation", "Free Play"]
+
+
+@pytest.fixture
+def tut(ext):
+    return importlib.import_module(ext.name + ".tutorial")
+
+
+def goto(scene, step):
+    scene.raycast.tutorial_step = step  # the update callback takes the step's baseline
+
+
+def test_sixteen_steps_in_the_thesis_order(tut):
+    assert [s.title for s in tut.STEPS] == TITLES
+    for s in tut.STEPS:
+        assert len(s.text) > 150 and (s.rule is None) == (not s.task)
+    # where the thesis was wrong, the text says what the add-on does
+    acc = tut.STEPS[9].text
+    assert "(1 - O_(n-1)) o_n c_n" in acc and "still counts" in acc
+    assert "not n - 1" in tut.STEPS[10].text
+    assert "every earlier sample" in tut.STEPS[11].text
+    assert "crosses Y" in tut.STEPS[12].text and "cutoff plays no part" in tut.STEPS[12].text
+
+
+def test_next_and_back(ext, tut, scene):
+    p = scene.raycast
+    assert p.tutorial_step == 0
+    for i in range(1, 16):
+        assert bpy.ops.raycast.tutorial_next() == {"FINISHED"}
+        assert p.tutorial_step == i
+    assert bpy.ops.raycast.tutorial_next() == {"CANCELLED"}  # the last step
+    assert p.tutorial_step == 15
+    assert bpy.ops.raycast.tutorial_back() == {"FINISHED"}
+    assert p.tutorial_step == 14
+    goto(scene, 0)
+    assert bpy.ops.raycast.tutorial_back() == {"CANCELLED"}
+    bpy.ops.raycast.tutorial_goto(step=7)
+    assert p.tutorial_step == 7 and tut.baseline(scene) is not None
+
+
+def test_set_up_task(ext, tut, empty_scene):
+    scene = empty_scene
+    assert not tut.task_done(scene, 0)
+    bpy.ops.raycast.setup_scene()
+    assert tut.task_done(scene, 0)
+    assert tut.update_progress(scene) and scene.raycast.tutorial_done & 1
+
+
+# each: (step, what does it, what undoes it or None)
+def _tasks(ext):
+    ops = importlib.import_module(ext.name + ".ui_operators")
+
+    def render(s):
+        ops.render_to_image(s, 16, 16)
+
+    def dataset(s):
+        s.raycast.dataset = "shells"
+
+    def animate(s):
+        s.raycast.animate = True
+
+    def distance(s):
+        s.raycast.sample_distance = 0.2
+
+    def colour(s):
+        s.raycast.transfer_function[1].color = (0.0, 1.0, 0.0, 0.3)
+
+    def add_row(s):
+        bpy.ops.raycast.tf_add_row()
+
+    def show_opacity(s):
+        s.raycast.show_opacity = True
+
+    def ert(s):
+        s.raycast.method = "accumulate"
+        s.raycast.early_ray_termination = True
+
+    def average(s):
+        s.raycast.method = "average"
+
+    def maximum(s):
+        s.raycast.method = "maximum"
+
+    def first(s):
+        s.raycast.method = "first"
+        s.raycast.density_matching_value = 0.3
+
+    def method(s):
+        s.raycast.method = "maximum"
+
+    def select(s):
+        frame = ext.live.frame(s)
+        i = next(k for k, r in enumerate(frame.records) if r.hit)
+        w = s.raycast.screen_width
+        bpy.ops.raycast.select_pixel(row=i // w, col=i % w)
+
+    return {1: render, 3: dataset, 4: animate, 5: distance, 6: colour, 7: add_row,
+            8: show_opacity, 9: ert, 10: average, 11: maximum, 12: first, 13: method,
+            14: select}
+
+
+def test_each_task_completes_when_the_user_does_it(ext, tut, scene):
+    tasks = _tasks(ext)
+    with_tasks = [i for i, s in enumerate(tut.STEPS) if s.rule is not None]
+    assert sorted(set(with_tasks) - {0}) == sorted(tasks)
+    for step, do in tasks.items():
+        bpy.ops.wm.read_homefile(use_empty=True)
+        scene = bpy.context.scene
+        bpy.ops.raycast.setup_scene()
+        goto(scene, step)
+        assert not tut.task_done(scene), f"step {step} done before anything happened"
+        assert not tut.is_done(scene)
+        do(scene)
+        assert tut.task_done(scene), f"step {step}: doing it did not complete it"
+        assert tut.update_progress(scene)
+        assert scene.raycast.tutorial_done & (1 << step)
+
+
+def test_done_is_remembered_and_comparisons_use_the_step_start(ext, tut, scene):
+    p = scene.raycast
+    goto(scene, 5)  # sample distance
+    p.sample_distance = 0.25
+    tut.update_progress(scene)
+    p.sample_distance = 0.1  # back to where it was: the task stays done
+    assert not tut.task_done(scene) and tut.is_done(scene)
+    # a step begun after the change compares with the new value
+    goto(scene, 13)
+    base = tut.baseline(scene)
+    assert base["method"] == p.method
+    assert not tut.task_done(scene)
+    p.method = "first"
+    assert tut.task_done(scene)
+    # Next marks the task of the step it leaves
+    assert bpy.ops.raycast.tutorial_next() == {"FINISHED"}
+    assert p.tutorial_done & (1 << 13)
+    # steps without a task count as done; Start Again clears the ticks
+    assert tut.is_done(scene, 2) and tut.is_done(scene, 15)
+    bpy.ops.raycast.tutorial_goto(step=0)
+    assert p.tutorial_done == 0 and p.tutorial_step == 0
+
+
+def test_selecting_a_miss_is_not_reading_a_calculation(ext, tut, scene):
+    goto(scene, 14)
+    bpy.ops.raycast.select_pixel(row=0, col=0)  # a corner ray misses the grid
+    assert not ext.live.selected_records(scene)[0].hit
+    assert not tut.task_done(scene)
