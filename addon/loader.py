@@ -1,21 +1,14 @@
 """Loading volume files with a progress bar that can be cancelled, and jobs run in a thread.
 
 :func:`load_volume_file` is a plain function (no Blender data is touched, so it runs
-in a background thread): it streams the file once in chunks, reporting the fraction
-read and checking ``cancel()`` between chunks, then hands it to the core's
-``load_volume`` (which reads it again from the operating system's file cache, checks
-its size against dims and dtype and gives the clear errors). In the GUI the Open
-operator runs it in a :class:`Job` on a timer, so the UI stays responsive; headless
-it runs synchronously.
-
-(The core reads a file in one go; with ``progress`` and ``cancel`` arguments in
-``rc.load_volume`` the streaming pass would not be needed.)
+in a background thread): the core's ``load_volume`` reads the file in chunks,
+reporting the fraction read and checking ``cancel()`` between chunks. In the GUI
+the Open operator runs it in a :class:`Job` on a timer, so the UI stays
+responsive; headless it runs synchronously.
 """
 
-import gzip
 import os
 import threading
-import zlib
 
 from . import raycast_core as rc
 
@@ -23,13 +16,9 @@ __all__ = ["BIG_FILE_BYTES", "LoadCancelled", "is_big", "load_volume_file", "Job
 
 #: Files larger than this load in the background with a progress bar (GUI only).
 BIG_FILE_BYTES = 10 * 1024 * 1024
-_CHUNK = 1 << 22
-#: Share of the progress bar for streaming the file (the rest is the core's decoding).
-_STREAM_SHARE = 0.9
 
-
-class LoadCancelled(Exception):
-    """Raised by :func:`load_volume_file` when its ``cancel`` callback returns True."""
+#: Raised by :func:`load_volume_file` when its ``cancel`` callback returns True.
+LoadCancelled = rc.io.LoadCancelled
 
 
 def is_big(path):
@@ -38,32 +27,6 @@ def is_big(path):
         return os.path.getsize(path) > BIG_FILE_BYTES
     except OSError:
         return False
-
-
-def _check(cancel):
-    if cancel is not None and cancel():
-        raise LoadCancelled("loading was cancelled")
-
-
-def _stream(path, progress, cancel):
-    """Read the file through once (decompressing .gz), reporting the fraction done."""
-    size = max(os.path.getsize(path), 1)
-    with open(path, "rb") as raw:
-        if path.lower().endswith(".gz"):
-            try:
-                with gzip.GzipFile(fileobj=raw) as gz:
-                    while gz.read(_CHUNK):
-                        _check(cancel)
-                        if progress:
-                            progress(_STREAM_SHARE * min(raw.tell() / size, 1.0))
-            except (OSError, EOFError, zlib.error):
-                return  # a broken archive: the core says what is wrong with it
-        else:
-            buf = bytearray(_CHUNK)
-            while raw.readinto(buf):
-                _check(cancel)
-                if progress:
-                    progress(_STREAM_SHARE * min(raw.tell() / size, 1.0))
 
 
 def load_volume_file(path, progress=None, cancel=None, **kwargs):
@@ -89,18 +52,9 @@ def load_volume_file(path, progress=None, cancel=None, **kwargs):
         The core's errors name the file and say what is wrong.
     """
     path = os.fspath(path)
-    if progress:
-        progress(0.0)
     if not os.path.isfile(path):
         raise FileNotFoundError(f"volume file not found: {path}")
-    _check(cancel)
-    _stream(path, progress, cancel)
-    _check(cancel)
-    vol = rc.load_volume(path, **kwargs)
-    _check(cancel)
-    if progress:
-        progress(1.0)
-    return vol
+    return rc.load_volume(path, progress=progress, cancel=cancel, **kwargs)
 
 
 class Job:

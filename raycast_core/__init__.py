@@ -20,10 +20,10 @@ from .transfer import Histogram, TransferFunction, correct_opacity, histogram
 from .volume import Volume
 
 from . import datasets
-from .io import load_volume, save_volume
+from .io import LoadCancelled, load_volume, save_volume
 
 __all__ = [
-    "Camera", "Composite", "FORMULAS", "Histogram", "LEGEND", "METHODS", "RayRecord",
+    "Camera", "Composite", "FORMULAS", "Histogram", "LEGEND", "LoadCancelled", "METHODS", "RayRecord",
     "RenderCancelled", "Settings", "TransferFunction", "Volume", "cast_pixel", "cast_ray",
     "cast_rays", "composite", "correct_opacity", "datasets", "formulas", "histogram",
     "intersect_box", "intersect_volume", "load_volume", "render", "render_rays", "sample",

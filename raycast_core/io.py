@@ -30,7 +30,7 @@ import numpy as np
 from ._openvdb import import_openvdb
 from .volume import Volume
 
-__all__ = ["load_volume", "save_volume", "read_vdb", "save_vdb", "vdb_index_to_grid",
+__all__ = ["LoadCancelled", "load_volume", "save_volume", "read_vdb", "save_vdb", "vdb_index_to_grid",
            "parse_raw_name", "find_sidecar"]
 
 _DTYPE_NAMES = ("uint8", "int8", "uint16", "int16", "uint32", "int32", "uint64", "int64",
@@ -43,6 +43,7 @@ _DTYPE_RE = re.compile(r"(?<![a-z0-9])(u?int(?:8|16|32|64)|float(?:16|32|64)?|do
 _SUFFIXES = (".raw.gz", ".raw", ".npy", ".vdb", ".json")
 _SIDECAR_MAX_BYTES = 1 << 20
 _CHUNK = 1 << 18
+_RAW_CHUNK = 1 << 22  # progress and cancel are checked every 4 MiB
 _SIDECAR_KEYS = frozenset({"dims_xyz", "dtype", "spacing_xyz", "value_range", "density_range",
                            "endianness", "files"})
 
@@ -239,8 +240,22 @@ def _make_volume(path, data, spacing, value_range, name):
 
 
 # -- loading --------------------------------------------------------------------------------
+class LoadCancelled(Exception):
+    """Raised by :func:`load_volume` when its ``cancel`` callback returns True."""
+
+
+def _reporter(progress, cancel):
+    """One callable for the readers: report a fraction, then stop if cancelled."""
+    def report(fraction):
+        if progress is not None:
+            progress(min(max(float(fraction), 0.0), 1.0))
+        if cancel is not None and cancel():
+            raise LoadCancelled("loading was cancelled")
+    return report
+
+
 def load_volume(path, dims=None, dtype=None, spacing=None, byte_order=None, value_range=None,
-                grid=None):
+                grid=None, progress=None, cancel=None):
     """Load a volume from a ``.raw``, ``.raw.gz``, ``.npy`` or ``.vdb`` file.
 
     Parameters
@@ -264,6 +279,12 @@ def load_volume(path, dims=None, dtype=None, spacing=None, byte_order=None, valu
     grid : str, optional
         Name of the grid to read from a ``.vdb`` file. Default: the float grid named
         ``"density"``, else the first float grid (see :func:`read_vdb`).
+    progress : callable, optional
+        Called with the fraction read, 0.0 up to 1.0 (raw and raw.gz files report
+        as they read, in chunks; other files at start and end).
+    cancel : callable, optional
+        Polled between chunks; returning True stops with :class:`LoadCancelled`
+        and nothing is returned.
 
     Returns
     -------
@@ -292,16 +313,20 @@ def load_volume(path, dims=None, dtype=None, spacing=None, byte_order=None, valu
     """
     path = _existing(path)
     kind = _kind(path)
+    report = _reporter(progress, cancel)
     if kind == ".json":
         meta = _read_json(path)
         files = meta.get("files") if isinstance(meta, dict) else None
         if not files:
             raise ValueError(f"{path}: sidecar has no 'files' entry naming the raw file")
         return load_volume(path.parent / files[0], dims, dtype, spacing, byte_order,
-                           value_range, grid)
+                           value_range, grid, progress, cancel)
+    report(0.0)
     if kind == ".vdb":
         _raw_only(path, dims=dims, dtype=dtype, byte_order=byte_order)
-        return read_vdb(path, grid=grid, spacing=spacing, value_range=value_range)
+        vol = read_vdb(path, grid=grid, spacing=spacing, value_range=value_range)
+        report(1.0)
+        return vol
     if grid is not None:
         raise ValueError(f"{path}: grid= applies to .vdb files only")
     side = find_sidecar(path)
@@ -321,7 +346,8 @@ def load_volume(path, dims=None, dtype=None, spacing=None, byte_order=None, valu
             order = dt.byteorder
         if order is None:
             order = _sidecar_byte_order(meta.get("endianness")) or "<"
-        data = _read_raw(path, dims, dt.newbyteorder(order), gz=(kind == ".raw.gz"))
+        data = _read_raw(path, dims, dt.newbyteorder(order), gz=(kind == ".raw.gz"),
+                         report=report)
         name = meta.get("name") or parsed["name"]
     if spacing is None:
         spacing = meta.get("spacing_xyz", (1.0, 1.0, 1.0))
@@ -330,7 +356,9 @@ def load_volume(path, dims=None, dtype=None, spacing=None, byte_order=None, valu
             value_range = meta["density_range"]
         elif meta.get("value_range") is not None and data.dtype != np.uint8:
             value_range = meta["value_range"]
-    return _make_volume(path, data, spacing, value_range, name)
+    vol = _make_volume(path, data, spacing, value_range, name)
+    report(1.0)
+    return vol
 
 
 def _raw_only(path, **given):
@@ -374,25 +402,36 @@ def _size_error(path, actual, dims, dt, what="file holds"):
                       f"check dims and dtype")
 
 
-def _read_raw(path, dims, dt, gz):
+def _read_raw(path, dims, dt, gz, report=None):
     nx, ny, nz = dims
     count = nx * ny * nz
     need = count * dt.itemsize
     if gz:
-        flat = np.frombuffer(_gunzip_exact(path, need, dims, dt), dtype=dt)
+        flat = np.frombuffer(_gunzip_exact(path, need, dims, dt, report), dtype=dt)
     else:
         size = path.stat().st_size
         if size != need:
             raise _size_error(path, size, dims, dt)
-        flat = np.fromfile(path, dtype=dt, count=count)
-        if flat.size != count:  # the file shrank under us
-            raise _size_error(path, flat.size * dt.itemsize, dims, dt)
+        flat = np.empty(count, dtype=dt)
+        view = memoryview(flat.view(np.uint8))
+        got = 0
+        with open(path, "rb") as f:  # in chunks, so progress is reported and cancel heard
+            while got < need:
+                n = f.readinto(view[got:got + _RAW_CHUNK])
+                if not n:
+                    break
+                got += n
+                if report is not None:
+                    report(got / need)
+        view.release()
+        if got != need:  # the file shrank under us
+            raise _size_error(path, got, dims, dt)
     if not flat.dtype.isnative:
         flat = flat.byteswap().view(flat.dtype.newbyteorder("="))
     return flat.reshape(nz, ny, nx).transpose(2, 1, 0)
 
 
-def _gunzip_exact(path, need, dims, dt):
+def _gunzip_exact(path, need, dims, dt, report=None):
     """Decompress into one bytearray of ``need`` bytes (no second copy)."""
     buf = bytearray(need)
     view = memoryview(buf)
@@ -404,6 +443,8 @@ def _gunzip_exact(path, need, dims, dt):
                 if not n:
                     break
                 got += n
+                if report is not None and got % _RAW_CHUNK < _CHUNK:
+                    report(got / need)
             if got == need:
                 while True:
                     chunk = f.read(_CHUNK)

@@ -365,3 +365,42 @@ def test_every_real_volume_matches_its_sidecar_md5():
         assert list(vol.shape) == meta["dims_xyz"], side.name
         raw = vol.data.transpose(2, 1, 0).astype(vol.dtype.newbyteorder("<"))
         assert hashlib.md5(raw.tobytes()).hexdigest() == meta["raw_md5"], side.name
+
+
+# -- progress and cancel ---------------------------------------------------------------------
+def _big_raw(tmp_path, gz=False):
+    data = (np.arange(256 * 256 * 160) % 251).astype(np.uint8)  # 10 MiB: several 4 MiB chunks
+    path = tmp_path / "big_256x256x160_uint8.raw"
+    data.tofile(path)
+    if gz:
+        import gzip
+        with gzip.open(str(path) + ".gz", "wb", compresslevel=1) as f:
+            f.write(data.tobytes())
+        path = Path(str(path) + ".gz")
+    return path, data
+
+
+@pytest.mark.parametrize("gz", [False, True])
+def test_load_reports_increasing_progress_ending_at_one(tmp_path, gz):
+    path, data = _big_raw(tmp_path, gz)
+    seen = []
+    vol = load_volume(path, progress=seen.append)
+    assert seen[0] == 0.0 and seen[-1] == 1.0
+    assert len(seen) >= 4  # 0, at least two chunks, 1
+    assert all(a <= b for a, b in zip(seen, seen[1:]))
+    assert np.array_equal(vol.data.transpose(2, 1, 0).ravel(), data)
+
+
+@pytest.mark.parametrize("gz", [False, True])
+def test_cancel_stops_loading_with_load_cancelled(tmp_path, gz):
+    from raycast_core.io import LoadCancelled
+    path, _ = _big_raw(tmp_path, gz)
+    calls = []
+
+    def cancel():
+        calls.append(1)
+        return len(calls) >= 2  # after the first chunk
+
+    with pytest.raises(LoadCancelled):
+        load_volume(path, cancel=cancel)
+    assert len(calls) == 2
