@@ -28,7 +28,6 @@ import time
 import numpy as np
 
 from .camera import Camera
-from .record import cast_rays
 from .reference import first_hits, reference_render
 from .render import _Rays, render
 from .settings import METHODS, Settings
@@ -41,10 +40,18 @@ SAMPLE_DISTANCES = (0.4, 0.2, 0.1, 0.05, 0.02, 0.01, 0.005)
 #: Per method: (option name, Settings changes). "plain" is the method with the defaults.
 OPTIONS = {
     "accumulate": (("opacity_correction", {"opacity_correction": True}),
-                   ("no_opacity_correction", {"opacity_correction": False})),
-    "average": (("plain", {}),),
-    "maximum": (("plain", {}),),
-    "first": (("plain", {}),),
+                   ("no_opacity_correction", {"opacity_correction": False}),
+                   ("preintegrated", {"preintegrated": True}),
+                   ("jitter", {"jitter": True})),
+    "average": (("plain", {}),
+                ("jitter", {"jitter": True})),
+    "maximum": (("plain", {}),
+                ("exact_maximum", {"exact_maximum": True}),
+                ("jitter", {"jitter": True})),
+    "first": (("plain", {}),
+              ("hit_linear", {"hit_refinement": "linear"}),
+              ("hit_bisect", {"hit_refinement": "bisect"}),
+              ("jitter", {"jitter": True})),
 }
 
 #: Columns of ``accuracy.csv``.
@@ -97,17 +104,28 @@ def _time_render(volume, tf, camera, settings, repeat):
 
 
 def _first_position_error(volume, tf, origins, directions, exact_pos, exact_found, settings):
-    """Mean distance of the core's first-hit samples to the exact crossings, and the
-    number of rays that hit in one but not the other."""
-    s = settings.replace(early_ray_termination=True)
-    recs = cast_rays(volume, tf, origins, directions, s)
-    core_found = np.array([r.termination_index is not None for r in recs])
+    """Mean distance of the core's first hits (``RayRecord.hit_position``: the matching
+    sample, or the refined crossing) to the exact crossings, and the number of rays that
+    hit in one but not the other."""
+    hit_pos, core_found = first_hit_positions(volume, tf, origins, directions, settings)
     both = np.flatnonzero(core_found & exact_found)
     mismatch = int(np.count_nonzero(core_found != exact_found))
     if not both.size:
         return float("nan"), mismatch
-    pos = np.array([recs[i].positions[recs[i].termination_index] for i in both])
-    return float(np.linalg.norm(pos - exact_pos[both], axis=1).mean()), mismatch
+    return float(np.linalg.norm(hit_pos[both] - exact_pos[both], axis=1).mean()), mismatch
+
+
+def first_hit_positions(volume, tf, origins, directions, settings):
+    """The core's first hits of many rays, as ``cast_rays`` places them (``hit_position``)
+    but without recording samples: ``(positions (R, 3), found (R,))`` (NaN where none)."""
+    from .render import _occupancy, march
+    s = settings.replace(method="first")
+    rays = _Rays(volume, origins, directions, s)
+    skip = _occupancy(volume, tf, s)
+    m = march(volume, tf, rays, s, np.arange(len(rays.n)), skip=skip, hits=True)
+    found = m.term >= 0
+    t = rays.t_in + m.hit_s
+    return rays.origins + t[:, None] * rays.directions, found
 
 
 def measure(volume, tf, camera, dataset="", methods=METHODS, sample_distances=SAMPLE_DISTANCES,
@@ -128,6 +146,10 @@ def measure(volume, tf, camera, dataset="", methods=METHODS, sample_distances=SA
         for option, changes in OPTIONS[method]:
             for sd in sample_distances:
                 s = base.replace(method=method, sample_distance=sd, **changes)
+                if s.preintegrating:
+                    # the table is built once per (table, sample distance): not per frame
+                    from .preintegration import table_for
+                    table_for(tf, s.sample_distance, s.reference_distance)
                 sec, img = _time_render(volume, tf, camera, s, repeat)
                 rmse, emax = _errors(img, ref)
                 pos_err, mismatch = "", ""
@@ -206,6 +228,43 @@ def table_text(rows):
     return "\n".join(lines)
 
 
+def preintegration_goal(rows, finest=0.005, factor=4.0):
+    """Per dataset, the issue's goal for pre-integration: at the RMSE that accumulate with
+    opacity correction reaches at ``finest``, pre-integration needs a sample distance at
+    least ``factor`` times larger.
+
+    Returns a list of dicts: dataset, plain_rmse (at ``finest``), sample_distance (the
+    largest at which pre-integration's RMSE is at most that, or None), ratio, met.
+    """
+    out = []
+    for name in dict.fromkeys(r["dataset"] for r in rows):
+        acc = [r for r in rows if r["dataset"] == name and r["method"] == "accumulate"]
+        plain = [r for r in acc if r["option"] == "opacity_correction"
+                 and float(r["sample_distance"]) == finest]
+        pre = [r for r in acc if r["option"] == "preintegrated"]
+        if not plain or not pre:
+            continue
+        target = float(plain[0]["rmse"])
+        ok = [float(r["sample_distance"]) for r in pre if float(r["rmse"]) <= target]
+        sd = max(ok) if ok else None
+        ratio = sd / finest if sd else 0.0
+        out.append({"dataset": name, "plain_rmse": target, "sample_distance": sd,
+                    "ratio": ratio, "met": ratio >= factor})
+    return out
+
+
+def summary_text(rows):
+    """Lines under the table: the pre-integration goal per dataset, and the gain of each
+    option at the coarsest and finest sample distance."""
+    lines = ["pre-integration goal (plain accumulate's RMSE at sample distance 0.005 reached "
+             "at >= 4x that distance):"]
+    for g in preintegration_goal(rows):
+        sd = "never" if g["sample_distance"] is None else f"at {g['sample_distance']:g}"
+        lines.append(f"  {g['dataset']:<15} plain RMSE {g['plain_rmse']:.2e}; pre-integrated "
+                     f"reaches it {sd} ({g['ratio']:.0f}x): {'met' if g['met'] else 'NOT met'}")
+    return "\n".join(lines)
+
+
 def plot_rows(rows, path):
     """Speed against error: one panel per dataset, one curve per method and option."""
     import matplotlib
@@ -257,6 +316,8 @@ def main(args=None):
     rows = run(out=out, size=size, quick=quick, datasets=getattr(args, "datasets", None))
     print()
     print(table_text(rows))
+    print()
+    print(summary_text(rows))
     print()
     print(f"wrote {os.path.join(out, 'accuracy.csv')} and {os.path.join(out, 'accuracy.png')} "
           f"in {time.perf_counter() - t0:.1f} s")

@@ -1,4 +1,11 @@
-"""Benchmarks (not tests): seconds per frame and samples per second, and load time."""
+"""Benchmarks (not tests): seconds per frame and samples per second, and load time.
+
+``bench speed`` times every method on the NumPy path and, when Numba is installed, on the
+compiled path (:mod:`raycast_core._numba`), checks that both give the same image, times
+VTK's ``vtkFixedPointVolumeRayCastMapper`` on the same volume, camera, sample distance and
+table when ``vtk`` is installed (the ``bench`` extra; never required), and reports the
+peak memory of one 512 x 512 render against the target "volume size + 256 MB".
+"""
 
 import os
 import platform
@@ -38,8 +45,12 @@ def sample_distance_for(volume, camera, samples_per_ray):
     return float(rays.length[rays.hit].mean() / samples_per_ray)
 
 
-def speed(volume, tf, camera, methods, sample_distance, repeat=3, threads=None):
-    """Rows of (method, seconds per frame, samples per frame, samples per second)."""
+def speed(volume, tf, camera, methods, sample_distance, repeat=3, threads=None,
+          engine="numpy", images=None):
+    """Rows of (method, seconds per frame, samples per frame, samples per second).
+
+    ``images``: a dict to receive each method's image (for comparing engines).
+    """
     o, d = camera.pixel_rays(1)
     rays = _Rays(volume, o.reshape(-1, 3), d.reshape(-1, 3), Settings(sample_distance=sample_distance))
     n_samples = int(rays.n.sum())
@@ -49,10 +60,113 @@ def speed(volume, tf, camera, methods, sample_distance, repeat=3, threads=None):
         best = np.inf
         for _ in range(repeat):
             t0 = time.perf_counter()
-            render(volume, tf, camera, s, threads=threads)
+            img = render(volume, tf, camera, s, threads=threads, engine=engine)
             best = min(best, time.perf_counter() - t0)
+        if images is not None:
+            images[method] = img
         rows.append((method, best, n_samples, n_samples / best))
     return rows
+
+
+def peak_memory(volume, tf, camera, settings, engine="numpy"):
+    """Peak memory of one render beyond what was allocated before it: (traced bytes, maxrss
+    growth in bytes). ``tracemalloc`` sees NumPy's buffers; the resident-set growth also
+    sees everything else (it is 0 when an earlier, larger peak already set it)."""
+    import resource
+    import tracemalloc
+    rss0 = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss * 1024
+    tracemalloc.start()
+    try:
+        render(volume, tf, camera, settings, engine=engine)
+        _, peak = tracemalloc.get_traced_memory()
+    finally:
+        tracemalloc.stop()
+    rss1 = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss * 1024
+    return peak, max(0, rss1 - rss0)
+
+
+def vtk_render(volume, tf_rows, camera, sample_distance, reference_distance=0.1, repeat=3,
+               threads=None):
+    """VTK's vtkFixedPointVolumeRayCastMapper on the same volume, camera, sample distance and
+    table (colour and scalar opacity per row, opacity unit distance = the reference distance,
+    linear interpolation, no shading), off screen.
+
+    Returns ``(seconds per frame (best of repeat, after one warm-up frame), RGB image
+    float32 (H, W, 3))`` or None when vtk is not installed.
+    """
+    try:
+        import vtk
+        from vtk.util import numpy_support
+    except ImportError:
+        return None
+    nx, ny, nz = volume.shape
+    img = vtk.vtkImageData()
+    img.SetDimensions(nx, ny, nz)
+    h = volume.half_extent
+    spacing = 2.0 * h / np.asarray(volume.shape, np.float64)
+    img.SetSpacing(*spacing)
+    img.SetOrigin(*(-h + 0.5 * spacing))   # VTK's points are our voxel centres
+    flat = np.ascontiguousarray(volume.data.transpose(2, 1, 0)).ravel()   # x fastest
+    arr = numpy_support.numpy_to_vtk(flat, deep=True,
+                                     array_type=numpy_support.get_vtk_array_type(flat.dtype))
+    img.GetPointData().SetScalars(arr)
+    lo, span = volume.density_low, volume.density_span
+    ctf = vtk.vtkColorTransferFunction()
+    otf = vtk.vtkPiecewiseFunction()
+    for dens, (r, g, b, a) in tf_rows:
+        ctf.AddRGBPoint(lo + dens * span, r, g, b)
+        otf.AddPoint(lo + dens * span, a)
+    prop = vtk.vtkVolumeProperty()
+    prop.SetColor(ctf)
+    prop.SetScalarOpacity(otf)
+    prop.SetInterpolationTypeToLinear()
+    prop.ShadeOff()
+    prop.SetScalarOpacityUnitDistance(reference_distance)
+    mapper = vtk.vtkFixedPointVolumeRayCastMapper()
+    mapper.SetInputData(img)
+    mapper.SetAutoAdjustSampleDistances(0)
+    mapper.SetSampleDistance(sample_distance)
+    mapper.SetInteractiveSampleDistance(sample_distance)
+    mapper.SetNumberOfThreads(threads or os.cpu_count() or 1)
+    vol = vtk.vtkVolume()
+    vol.SetMapper(mapper)
+    vol.SetProperty(prop)
+    if not np.allclose(volume.matrix, np.eye(4)):
+        m = vtk.vtkMatrix4x4()
+        for i in range(4):
+            for j in range(4):
+                m.SetElement(i, j, float(volume.matrix[i, j]))
+        vol.SetUserMatrix(m)
+    ren = vtk.vtkRenderer()
+    ren.AddVolume(vol)
+    ren.SetBackground(0, 0, 0)
+    win = vtk.vtkRenderWindow()
+    win.SetOffScreenRendering(1)
+    win.AddRenderer(ren)
+    win.SetSize(camera.width, camera.height)
+    cam = ren.GetActiveCamera()
+    forward = -camera.rotation[:, 2]
+    cam.SetPosition(*camera.position)
+    cam.SetFocalPoint(*(camera.position + forward))
+    cam.SetViewUp(*camera.rotation[:, 1])
+    # VTK's view angle is vertical; ours is horizontal
+    vfov = 2.0 * np.degrees(np.arctan(camera.screen_half_width * camera.height / camera.width))
+    cam.SetViewAngle(vfov)
+    ren.ResetCameraClippingRange()
+    win.Render()   # warm-up: builds VTK's tables and space-leaping structure
+    best = np.inf
+    for _ in range(max(1, repeat)):
+        vol.Modified()
+        t0 = time.perf_counter()
+        win.Render()
+        best = min(best, time.perf_counter() - t0)
+    grab = vtk.vtkWindowToImageFilter()
+    grab.SetInput(win)
+    grab.Update()
+    out = numpy_support.vtk_to_numpy(grab.GetOutput().GetPointData().GetScalars())
+    out = out.reshape(camera.height, camera.width, -1)[::-1, :, :3].astype(np.float32) / 255.0
+    win.Finalize()
+    return best, out
 
 
 def load_time(shape=(256, 256, 128), repeat=3):
@@ -90,9 +204,53 @@ def main(args):
     print(f"image:   {args.size}x{args.size}, sample distance {sd:.5f} "
           f"(~{args.samples_per_ray:g} samples per hit ray), best of {args.repeat}")
     print()
-    print(f"{'method':<12}{'s/frame':>10}{'samples':>14}{'Msamples/s':>12}")
-    for method, sec, n, rate in speed(vol, tf, cam, args.methods, sd, args.repeat, args.threads):
-        print(f"{method:<12}{sec:>10.3f}{n:>14,d}{rate / 1e6:>12.1f}")
+    from . import _numba
+    engines = ["numpy"] + (["numba"] if _numba.available() else [])
+    if not _numba.available():
+        print("numba:   not installed (pip install numba): compiled path not timed")
+    images = {e: {} for e in engines}
+    results = {}
+    for e in engines:
+        if e == "numba":   # compile outside the timing
+            render(vol, tf, Camera.look_at(DEFAULT_CAMERA_POSITION, DEFAULT_CAMERA_TARGET,
+                                           width=4, height=4),
+                   Settings(sample_distance=sd), engine="numba")
+        results[e] = speed(vol, tf, cam, args.methods, sd, args.repeat, args.threads, e,
+                           images[e])
+    vtk_result = vtk_render(vol, BENCH_TF, cam, sd, repeat=args.repeat, threads=args.threads) \
+        if "accumulate" in args.methods else None
+    print()
+    print(f"{'method':<12}{'engine':<8}{'s/frame':>10}{'samples':>14}{'Msamples/s':>12}"
+          f"{'x VTK':>8}")
+    for e in engines:
+        for method, sec, n, rate in results[e]:
+            rel = (f"{sec / vtk_result[0]:>8.2f}" if vtk_result and method == "accumulate"
+                   else f"{'':>8}")
+            print(f"{method:<12}{e:<8}{sec:>10.3f}{n:>14,d}{rate / 1e6:>12.1f}{rel}")
+    if vtk_result:
+        ours = images["numpy"]["accumulate"][..., :3]
+        diff = np.abs(ours - vtk_result[1])
+        print(f"{'accumulate':<12}{'VTK':<8}{vtk_result[0]:>10.3f}{'':>14}{'':>12}{1.0:>8.2f}"
+              f"   (vtkFixedPointVolumeRayCastMapper, {args.threads or os.cpu_count()} threads;"
+              f" image differs from ours by {diff.mean():.4f} mean, {diff.max():.3f} max)")
+    else:
+        print("VTK:     not installed (pip install vtk, the bench extra): not timed")
+    if "numba" in engines:
+        worst = max(float(np.abs(images["numba"][m] - images["numpy"][m]).max())
+                    for m in args.methods)
+        over = sum(int((np.abs(images["numba"][m] - images["numpy"][m]).max(axis=-1) > 1e-5)
+                       .sum()) for m in args.methods)
+        print(f"numba against numpy: largest pixel difference {worst:.2e} "
+              f"({over} pixels over 1e-5 in all methods)")
+    print()
+    s = Settings(sample_distance=sd)
+    for e in engines:
+        traced, rss = peak_memory(vol, tf, cam, s, e)
+        target = vol.nbytes + (256 << 20)
+        print(f"peak memory, accumulate {args.size}x{args.size} ({e}): volume {vol.nbytes / 2**20:.1f}"
+              f" MB + render {traced / 2**20:.1f} MB traced (resident growth "
+              f"{rss / 2**20:.1f} MB) = {(vol.nbytes + traced) / 2**20:.1f} MB; target volume + "
+              f"256 MB = {target / 2**20:.1f} MB: {'met' if vol.nbytes + traced <= target else 'NOT met'}")
     sec, nbytes = load_time()
     print()
     print(f"load 256x256x128 uint8 .raw ({nbytes / 1e6:.1f} MB): {sec * 1000:.1f} ms")

@@ -7,7 +7,7 @@ from typing import Optional
 
 import numpy as np
 
-from .compositing import FORMULAS, LEGEND, finish_record
+from .compositing import FORMULAS, LEGEND, OPTION_FORMULAS, finish_record
 from .render import _Rays, march
 from .settings import Settings
 
@@ -41,8 +41,23 @@ class RayRecord:
         0-based index of the sample at which T became true.
     color : ndarray of float32, shape (4,)
         The pixel's RGBA: C + (1 - O) * background, alpha O.
-    method : str
     settings : Settings
+    hit_t : float or None
+        First only: where the hit is along the ray (world t), placed as
+        ``settings.hit_refinement`` says (at the matching sample for 'none'); None
+        without a hit.
+    front_densities : ndarray of float32, shape (N,) or None
+        Pre-integrated accumulate only: the density at the front end of each segment (the
+        previous row's density; the entry point's for the first row).
+    method : str
+
+    With ``settings.preintegrated`` (accumulate) each row is a *segment*: ``t`` and
+    ``positions`` are its back end, ``densities`` the density there, ``front_densities``
+    the density at its front end, ``colors`` the segment's pre-integrated colour and
+    opacity (c = E / o, so that o c is its premultiplied colour E) and ``opacities`` that
+    opacity; C and O follow accumulate's formulas. With ``settings.exact_maximum``
+    (maximum) the composited C and O of row n are f of the exact maximum over the chord up
+    to the end of segment n, which can exceed every sampled density.
     """
 
     origin: np.ndarray
@@ -61,6 +76,8 @@ class RayRecord:
     termination_index: Optional[int]
     color: np.ndarray
     settings: Settings
+    hit_t: Optional[float] = None
+    front_densities: Optional[np.ndarray] = None
 
     @property
     def method(self):
@@ -72,6 +89,13 @@ class RayRecord:
         if len(self.composited_opacities):
             return np.r_[self.composited_colors[-1], self.composited_opacities[-1]]
         return np.zeros(4, np.float32)
+
+    @property
+    def hit_position(self):
+        """First only: the hit in world space (``origin + hit_t * direction``), or None."""
+        if self.hit_t is None:
+            return None
+        return self.origin + self.hit_t * self.direction
 
     @property
     def end_t(self):
@@ -98,6 +122,8 @@ class RayRecord:
                          "opacity": float(self.opacities[i]),
                          "composited_color": tuple(float(c) for c in self.composited_colors[i]),
                          "composited_opacity": float(self.composited_opacities[i])})
+            if self.front_densities is not None:
+                rows[-1]["front_density"] = float(self.front_densities[i])
             if i == self.termination_index:
                 rows.append({"n": None, "label": "Ray Termination"})
         return rows
@@ -136,21 +162,33 @@ class RayRecord:
         return out.getvalue()
 
     def formulas(self):
-        """The formulas of this ray's compositing method, as text."""
-        return formulas(self.method)
+        """The formulas of this ray's compositing method (and its options), as text."""
+        return formulas(self.method, self.settings)
 
     legend = LEGEND
 
 
-def formulas(method):
-    """The formulas of a compositing method, as text.
+def formulas(method, settings=None):
+    """The formulas of a compositing method, as text; with ``settings``, also what its
+    options change.
 
     >>> print(formulas("maximum"))
     C_n, O_n = f(max(d_1, ..., d_n))
     """
     if method not in FORMULAS:
         raise ValueError(f"unknown method {method!r}; one of {', '.join(FORMULAS)}")
-    return FORMULAS[method]
+    text = FORMULAS[method]
+    if settings is not None:
+        s = settings.replace(method=method) if settings.method != method else settings
+        notes = [OPTION_FORMULAS[k] for k, on in (
+            ("preintegrated", s.preintegrating),
+            ("exact_maximum", method == "maximum" and s.exact_maximum),
+            ("hit_linear", method == "first" and s.hit_refinement == "linear"),
+            ("hit_bisect", method == "first" and s.hit_refinement == "bisect"),
+            ("jitter", s.jittering)) if on]
+        if notes:
+            text = text + "\n" + "\n".join(notes)
+    return text
 
 
 def cast_ray(volume, tf, origin, direction, settings=None):
@@ -177,11 +215,13 @@ def cast_rays(volume, tf, origins, directions, settings=None):
     settings = settings or Settings()
     rays = _Rays(volume, origins, directions, settings)
     N = rays.n.size
-    C, O, term, blocks = march(volume, tf, rays, settings, np.arange(N), record=True)
+    m = march(volume, tf, rays, settings, np.arange(N), record=True)
+    C, O, term = m.C, m.O, m.term
+    exact_max = settings.method == "maximum" and settings.exact_maximum
     bg = np.asarray(settings.background, np.float32)
     records = []
     for i in range(N):
-        parts = blocks[i]
+        parts = m.blocks[i]
         if parts:
             cat = {k: np.concatenate([p[k] for p in parts]) for k in parts[0]}
         else:
@@ -189,12 +229,26 @@ def cast_rays(volume, tf, origins, directions, settings=None):
                    "colors": np.zeros((0, 4), np.float32), "opacities": np.zeros(0, np.float32),
                    "composited_colors": np.zeros((0, 3), np.float32),
                    "composited_opacities": np.zeros(0, np.float32)}
+        if exact_max and len(cat["t"]):
+            from .maxima import running_maxima
+            ends = rays.t_in[i] + np.r_[0.0, np.cumsum(cat["lengths"])]
+            ends[-1] = rays.t_out[i]
+            peak = running_maxima(volume, rays.origins[i], rays.directions[i], rays.t_in[i], ends)
+            # never below the samples (float32 rounding), as the render's bound
+            peak = np.maximum(peak, np.maximum.accumulate(cat["densities"].astype(np.float64)))
+            c = tf.premultiplied(peak.astype(np.float32))
+            cat["composited_colors"], cat["composited_opacities"] = c[:, :3], c[:, 3]
+            C[i], O[i] = c[-1, :3], c[-1, 3]
         ti = int(term[i]) if term[i] >= 0 else None
         comp = finish_record(cat["densities"], cat, ti, settings)
         n = len(comp.densities)
         t = cat["t"][:n]
         # the pixel takes the same C and O as the whole-image renderer
         rgba = np.r_[C[i] + (1.0 - O[i]) * bg, O[i]].astype(np.float32)
+        hit_t = None
+        if settings.method == "first" and ti is not None:
+            hit_t = float(rays.t_in[i] + m.hit_s[i])
+        front = cat["front_densities"][:n] if "front_densities" in cat else None
         records.append(RayRecord(
             origin=rays.origins[i].copy(), direction=rays.directions[i].copy(),
             hit=bool(rays.hit[i]), t_in=float(rays.t_in[i]), t_out=float(rays.t_out[i]),
@@ -203,7 +257,8 @@ def cast_rays(volume, tf, origins, directions, settings=None):
             densities=comp.densities, colors=comp.colors, opacities=comp.opacities,
             composited_colors=comp.composited_colors,
             composited_opacities=comp.composited_opacities,
-            termination_index=ti, color=rgba, settings=settings))
+            termination_index=ti, color=rgba, settings=settings, hit_t=hit_t,
+            front_densities=front))
     return records
 
 

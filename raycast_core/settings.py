@@ -3,10 +3,13 @@
 import dataclasses
 import math
 
-__all__ = ["Settings", "METHODS"]
+__all__ = ["Settings", "METHODS", "HIT_REFINEMENTS"]
 
 #: The compositing methods, in the thesis's order.
 METHODS = ("accumulate", "average", "maximum", "first")
+
+#: How ``first`` places its hit between the two samples around the crossing.
+HIT_REFINEMENTS = ("none", "linear", "bisect")
 
 
 def _check_unit(name, value):
@@ -52,6 +55,38 @@ class Settings:
     supersampling : int
         s x s rays per pixel, s in 1-4.
 
+    The options below buy accuracy per unit of time (``bench accuracy`` measures each). Each
+    applies to one method and is ignored by the others, so a scene can keep them set while
+    the method changes. Their defaults keep the design's plain sampling.
+
+    preintegrated : bool
+        Accumulate only: pre-integrated transfer function (Engel, Kraus and Ertl 2001).
+        The density is sampled at the *ends* of each segment instead of its midpoint, and
+        each segment's colour and opacity are the emission-absorption integral over a
+        density varying linearly from its front to its back value, read from a 2-D table
+        over (front, back) built per (transfer function, sample_distance,
+        reference_distance) and cached (the shorter last segment is integrated directly).
+        Uses the opacity-correction model, so it needs ``opacity_correction=True``.
+        Without jitter (pre-integration has no wood grain to hide).
+    hit_refinement : {'none', 'linear', 'bisect'}
+        First only: where the hit is placed between the sample before the crossing and
+        the first sample at or above the matching value: at that sample ('none'), where
+        the straight line between the two densities reaches the value ('linear'), or by
+        bisection on the trilinear density ('bisect', to 1e-6 of a voxel). The colour is
+        f(Y) either way; the hit position (``RayRecord.hit_position``) moves.
+    exact_maximum : bool
+        Maximum only: the exact maximum of the trilinear density along the ray (inside
+        each cell it is a cubic in t; its largest value is found analytically), so the
+        result no longer depends on the sample distance.
+    jitter : bool
+        Accumulate, average, maximum and first (not pre-integrated): each ray's samples
+        sit at one random offset within their segments (the same fraction for every
+        segment of that ray) instead of the midpoints, trading wood-grain banding for
+        noise. The offset is a hash of the ray and ``jitter_seed``, so an image is
+        reproducible and ``render`` and ``cast_ray`` agree.
+    jitter_seed : int
+        Seed of the jitter offsets (>= 0); change it per frame for fresh noise.
+
     Examples
     --------
     >>> Settings(method="maximum").sample_distance
@@ -71,6 +106,11 @@ class Settings:
     reference_distance: float = 0.1
     background: tuple = (0.0, 0.0, 0.0)
     supersampling: int = 1
+    preintegrated: bool = False
+    hit_refinement: str = "none"
+    exact_maximum: bool = False
+    jitter: bool = False
+    jitter_seed: int = 0
 
     def __post_init__(self):
         set_ = lambda k, v: object.__setattr__(self, k, v)  # noqa: E731 (frozen dataclass)
@@ -84,7 +124,8 @@ class Settings:
         set_("opacity_cutoff", _check_unit("opacity_cutoff", self.opacity_cutoff))
         set_("density_matching_value",
              _check_unit("density_matching_value", self.density_matching_value))
-        for name in ("early_ray_termination", "opacity_correction"):
+        for name in ("early_ray_termination", "opacity_correction", "preintegrated",
+                     "exact_maximum", "jitter"):
             v = getattr(self, name)
             if not isinstance(v, (bool, int)) or v not in (0, 1):
                 raise ValueError(f"{name} must be True or False; got {v!r}")
@@ -102,6 +143,27 @@ class Settings:
         if not 1 <= int(s) <= 4:
             raise ValueError(f"supersampling must be an integer in 1-4; got {s!r}")
         set_("supersampling", int(s))
+        if self.hit_refinement not in HIT_REFINEMENTS:
+            raise ValueError(f"hit_refinement must be one of {', '.join(HIT_REFINEMENTS)}; "
+                             f"got {self.hit_refinement!r}")
+        seed = self.jitter_seed
+        if (isinstance(seed, bool) or not isinstance(seed, int)
+                and not (isinstance(seed, float) and seed.is_integer())) or not 0 <= seed < 2 ** 63:
+            raise ValueError(f"jitter_seed must be an integer >= 0; got {seed!r}")
+        set_("jitter_seed", int(seed))
+        if self.preintegrated and not self.opacity_correction and self.method == "accumulate":
+            raise ValueError("preintegrated needs opacity_correction=True: the pre-integrated "
+                             "table integrates the opacity-corrected medium")
+
+    @property
+    def preintegrating(self):
+        """True when accumulate composites pre-integrated segments."""
+        return self.preintegrated and self.method == "accumulate"
+
+    @property
+    def jittering(self):
+        """True when the samples sit at a per-ray random offset in their segments."""
+        return self.jitter and not self.preintegrating
 
     def replace(self, **changes):
         """A copy with some fields changed (checked again)."""

@@ -64,7 +64,13 @@ class TransferFunction:
 
     def __init__(self, rows):
         self.rows = _check_rows(rows)
-        self.keys = np.array([r[0] for r in self.rows], dtype=np.float32)
+        # float32 keys rounded up: a float32 density d is >= the float32 key exactly when it
+        # is >= the key itself, so keys closer than a float32 step (1e-9 apart) keep their
+        # order instead of collapsing into a step at the wrong side
+        k64 = np.array([r[0] for r in self.rows], dtype=np.float64)
+        k32 = k64.astype(np.float32)
+        self.keys = np.where(k32.astype(np.float64) < k64,
+                             np.nextafter(k32, np.float32(np.inf)), k32).astype(np.float32)
         self.colors = np.array([r[1] for r in self.rows], dtype=np.float32)
         # 1 / interval width; 0 across steps and after the last key
         dk = np.diff(self.keys)

@@ -47,7 +47,8 @@ def test_one_row_per_dataset_method_option_and_sample_distance(report):
 def test_accumulate_has_rows_with_and_without_opacity_correction(report):
     _, _, rows = report
     options = {r["option"] for r in rows if r["method"] == "accumulate"}
-    assert options == {"opacity_correction", "no_opacity_correction"}
+    # (issue 6 adds more accumulate options: pre-integration, jitter)
+    assert {"opacity_correction", "no_opacity_correction"} <= options
 
 
 def test_every_row_has_a_time_and_finite_errors(report):

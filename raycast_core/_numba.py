@@ -1,0 +1,443 @@
+"""Optional compiled kernels: the renderer's inner loop in Numba, used when it is installed.
+
+Nothing here is required: without Numba (``pip install numba``, the ``fast`` extra)
+:func:`available` is False and :func:`raycast_core.render` runs its NumPy path. The kernels
+do what :func:`raycast_core.render.march` does, one ray at a time, sample by sample, with the
+same float32 sample positions, trilinear arithmetic and transfer-function lookup, float64
+compositing carries and the same empty-space skipping rule, so their images equal the NumPy
+path's to 1e-5 (they differ by float rounding in the order of sums; a ray whose opacity lands
+within rounding of the cutoff may terminate one sample apart). They release the GIL, so the
+renderer's threads over chunks of rays run them in parallel. Records (``cast_ray``) always use
+the NumPy path.
+"""
+
+import math
+import os
+
+import numpy as np
+
+__all__ = ["available", "kernel_for"]
+
+try:  # pragma: no cover - depends on the environment
+    if os.environ.get("RAYCAST_NO_NUMBA"):
+        raise ImportError("disabled by RAYCAST_NO_NUMBA")
+    import numba
+    from numba import njit
+    _AVAILABLE = True
+except ImportError:  # pragma: no cover
+    numba = None
+    _AVAILABLE = False
+
+
+def available():
+    """True when Numba can be imported (and ``RAYCAST_NO_NUMBA`` is not set)."""
+    return _AVAILABLE
+
+
+METHOD_IDS = {"accumulate": 0, "average": 1, "maximum": 2, "first": 3}
+
+
+def kernel_for(settings):
+    """A callable ``(volume, tf, rays, settings, chunk, skip, stop) -> (C, O, value)`` or
+    None when Numba is missing."""
+    if not _AVAILABLE:
+        return None
+    return _run
+
+
+# -- the kernels --------------------------------------------------------------------------------
+if _AVAILABLE:  # pragma: no branch
+    _opts = dict(nogil=True, cache=True, fastmath=False, error_model="numpy")
+    _inline = dict(_opts, inline="always")
+
+    @njit(**_inline)
+    def _density(flat, sx, sy, sz, nx, ny, nz, low, span, scale_low, scale_span, ux, uy, uz):
+        # = sampling._Sampler.at, in the same float32 order
+        half = np.float32(0.5)
+        zero = np.float32(0.0)
+        px = ux - half
+        py = uy - half
+        pz = uz - half
+        px = max(px, zero)
+        py = max(py, zero)
+        pz = max(pz, zero)
+        px = min(px, np.float32(nx - 1))
+        py = min(py, np.float32(ny - 1))
+        pz = min(pz, np.float32(nz - 1))
+        ix = int(px)
+        iy = int(py)
+        iz = int(pz)
+        if nx > 1:
+            ix = min(ix, nx - 2)
+            dx = sx
+        else:
+            dx = 0
+        if ny > 1:
+            iy = min(iy, ny - 2)
+            dy = sy
+        else:
+            dy = 0
+        if nz > 1:
+            iz = min(iz, nz - 2)
+            dz = sz
+        else:
+            dz = 0
+        fx = px - np.float32(ix)
+        fy = py - np.float32(iy)
+        fz = pz - np.float32(iz)
+        base = ix * sx + iy * sy + iz * sz
+        a = np.float32(flat[base])
+        b = np.float32(flat[base + dx])
+        c00 = (b - a) * fx + a
+        i = base + dy
+        a = np.float32(flat[i])
+        b = np.float32(flat[i + dx])
+        c10 = (b - a) * fx + a
+        i = base + dz
+        a = np.float32(flat[i])
+        b = np.float32(flat[i + dx])
+        c01 = (b - a) * fx + a
+        i = base + dy + dz
+        a = np.float32(flat[i])
+        b = np.float32(flat[i + dx])
+        c11 = (b - a) * fx + a
+        c00 = c00 + (c10 - c00) * fy
+        c01 = c01 + (c11 - c01) * fy
+        c00 = c00 + (c01 - c00) * fz
+        if scale_low:
+            c00 = c00 - low
+        if scale_span:
+            c00 = c00 / span
+        c00 = max(c00, zero)
+        c00 = min(c00, np.float32(1.0))
+        return c00
+
+    @njit(**_inline)
+    def _tf(keys, wsc, base, delta, d, out):
+        # = TransferFunction.channels: the interval, then base + w * delta
+        K = keys.shape[0]
+        lo = 0
+        for q in range(1, K):
+            if d >= keys[q]:
+                lo += 1
+        w = (d - keys[lo]) * wsc[lo]
+        w = max(w, np.float32(0.0))
+        w = min(w, np.float32(1.0))
+        for c in range(4):
+            out[c] = delta[lo, c] * w + base[lo, c]
+
+    @njit(**_inline)
+    def _rgba64(keys64, cols64, d, out):
+        # = preintegration._rgba64 for one density
+        K = keys64.shape[0]
+        i = -1
+        for q in range(K):
+            if keys64[q] <= d:
+                i = q
+        if i < 0:
+            i = 0
+        j = min(i + 1, K - 1)
+        dk = keys64[j] - keys64[i]
+        w = 0.0
+        if dk > 1e-30:
+            w = (d - keys64[i]) / dk
+        w = min(max(w, 0.0), 1.0)
+        for c in range(4):
+            out[c] = cols64[i, c] + w * (cols64[j, c] - cols64[i, c])
+
+    @njit(**_opts)
+    def _segment_direct(keys64, cols64, front, back, length, ref, substeps, E):
+        # = preintegration.segment_integrals for one segment; returns tau
+        rgba = np.empty(4)
+        T = 1.0
+        before = 0.0
+        E[0] = 0.0
+        E[1] = 0.0
+        E[2] = 0.0
+        h = length / (substeps * ref)
+        for m in range(substeps):
+            x = (m + 0.5) / substeps
+            d = front + (back - front) * x
+            d = min(max(d, 0.0), 1.0)
+            _rgba64(keys64, cols64, d, rgba)
+            a = min(rgba[3], 1.0)
+            if a >= 1.0:
+                t = np.inf
+            else:
+                t = -math.log1p(-a) * h
+            o = -math.expm1(-t)
+            T = math.exp(-before)
+            for c in range(3):
+                E[c] += T * o * rgba[c]
+            before += t
+        return before
+
+    @njit(**_inline)
+    def _position(k, off, sd, n, length):
+        # = render._Rays.positions
+        if k == n - 1:
+            last_start = (n - 1) * np.float64(sd)
+            return np.float32(last_start + np.float64(off) * (length - last_start))
+        s = np.float32(k)
+        s = s + off
+        return s * sd
+
+    @njit(**_inline)
+    def _jump(dist, mshape0, mshape1, mshape2, msize, ex, ey, ez, qx, qy, qz, s, px, py, pz,
+              sd, off, k):
+        # = render.EmptySpace.advance for one ray: the next sample index that may matter
+        inv = np.float32(1.0 / msize)
+        cx = int(px * inv) if px > 0 else -1
+        cy = int(py * inv) if py > 0 else -1
+        cz = int(pz * inv) if pz > 0 else -1
+        cx = min(max(cx, 0), mshape0 - 1)
+        cy = min(max(cy, 0), mshape1 - 1)
+        cz = min(max(cz, 0), mshape2 - 1)
+        D = dist[(cx * mshape1 + cy) * mshape2 + cz]
+        if D <= 0:
+            return k
+        margin = 1e-3
+        best = np.inf
+        cs = (cx, cy, cz)
+        ps = (np.float64(px), np.float64(py), np.float64(pz))
+        ds = (np.float64(qx), np.float64(qy), np.float64(qz))
+        for a in range(3):
+            lo = (cs[a] - D + 1.0) * msize + margin
+            hi = (cs[a] + D) * msize - margin
+            if ds[a] > 0:
+                t = (hi - ps[a]) / ds[a]
+            elif ds[a] < 0:
+                t = (lo - ps[a]) / ds[a]
+            else:
+                t = np.inf
+            best = min(best, t)
+        t_exit = np.float64(s) + max(best, 0.0)
+        kn = math.ceil(t_exit / np.float64(sd) - np.float64(off))
+        if kn > 4e18:
+            kn = 4e18
+        kn = np.int64(kn)
+        return max(kn, k)
+
+    @njit(**_opts)
+    def _march(flat, sx, sy, sz, nx, ny, nz, low, span, scale_low, scale_span,
+               keys, wsc, base, delta, entry, step, n_all, length_all, offset_all,
+               rows, k_first, k_last, method, sd, cutoff_tol, Y, correction, ref,
+               use_skip, dist, mshape0, mshape1, mshape2, msize,
+               preint, ptable, psize, plength, keys64, cols64, substeps, ref64,
+               C_out, O_out, value_out):
+        rgba = np.empty(4, np.float32)
+        vals = np.empty(4, np.float32)
+        E = np.empty(3)
+        n1 = np.float32(psize - 1)
+        for i in range(rows.shape[0]):
+            r = rows[i]
+            n = n_all[r]
+            L = length_all[r]
+            off = offset_all[r]
+            ex, ey, ez = entry[r, 0], entry[r, 1], entry[r, 2]
+            qx, qy, qz = step[r, 0], step[r, 1], step[r, 2]
+            k = k_first[i]
+            stop = k_last[i]
+            T = 1.0
+            Cr = 0.0
+            Cg = 0.0
+            Cb = 0.0
+            total = 0.0
+            covered = 0.0
+            peak = np.float32(0.0)
+            found = False
+            have_front = False
+            d_front = np.float32(0.0)
+            while k < stop:
+                if preint:
+                    # segment k runs from s_(k-1) (the entry point for k = 0) to s_k
+                    if k == 0:
+                        sf = np.float32(0.0)
+                    else:
+                        sf = _position(k - 1, off, sd, n, L)
+                    if use_skip:
+                        fx_ = ex + sf * qx
+                        fy_ = ey + sf * qy
+                        fz_ = ez + sf * qz
+                        kn = _jump(dist, mshape0, mshape1, mshape2, msize, ex, ey, ez,
+                                   qx, qy, qz, sf, fx_, fy_, fz_, sd, off, k)
+                        if kn > k:
+                            k = kn
+                            have_front = False
+                            continue
+                    if not have_front:
+                        d_front = _density(flat, sx, sy, sz, nx, ny, nz, low, span, scale_low,
+                                           scale_span, ex + sf * qx, ey + sf * qy, ez + sf * qz)
+                    s = _position(k, off, sd, n, L)
+                    d = _density(flat, sx, sy, sz, nx, ny, nz, low, span, scale_low,
+                                 scale_span, ex + s * qx, ey + s * qy, ez + s * qz)
+                    if k == n - 1:
+                        seg = np.float32(L - (n - 1) * np.float64(sd))
+                    else:
+                        seg = sd
+                    if seg != plength:
+                        tau = _segment_direct(keys64, cols64, np.float64(d_front),
+                                              np.float64(d), np.float64(seg), ref64,
+                                              substeps, E)
+                        tau = min(tau, 80.0)
+                        e0, e1, e2 = E[0], E[1], E[2]
+                    else:
+                        pf = d_front * n1
+                        pb = d * n1
+                        pf = min(max(pf, np.float32(0.0)), n1)
+                        pb = min(max(pb, np.float32(0.0)), n1)
+                        i0 = min(int(pf), psize - 2)
+                        j0 = min(int(pb), psize - 2)
+                        wf = pf - np.float32(i0)
+                        wb = pb - np.float32(j0)
+                        b00 = i0 * psize + j0
+                        for c in range(4):
+                            v00 = ptable[b00, c]
+                            v01 = ptable[b00 + 1, c]
+                            v10 = ptable[b00 + psize, c]
+                            v11 = ptable[b00 + psize + 1, c]
+                            v0 = v00 + wb * (v01 - v00)
+                            v1 = v10 + wb * (v11 - v10)
+                            vals[c] = v0 + wf * (v1 - v0)
+                        e0, e1, e2 = vals[0], vals[1], vals[2]
+                        tau = max(np.float64(vals[3]), 0.0)
+                    a = -math.expm1(-tau)
+                    Cr += T * e0
+                    Cg += T * e1
+                    Cb += T * e2
+                    T = T * (1.0 - a)
+                    d_front = d
+                    have_front = True
+                    if 1.0 - T >= cutoff_tol:
+                        break
+                    k += 1
+                    continue
+                s = _position(k, off, sd, n, L)
+                px = ex + s * qx
+                py = ey + s * qy
+                pz = ez + s * qz
+                if use_skip:
+                    kn = _jump(dist, mshape0, mshape1, mshape2, msize, ex, ey, ez, qx, qy, qz,
+                               s, px, py, pz, sd, off, k)
+                    if kn > k:
+                        k = kn
+                        continue
+                d = _density(flat, sx, sy, sz, nx, ny, nz, low, span, scale_low, scale_span,
+                             px, py, pz)
+                if method == 0:
+                    _tf(keys, wsc, base, delta, d, rgba)
+                    alpha = rgba[3]
+                    if correction:
+                        if k == n - 1:
+                            seg = np.float32(L - (n - 1) * np.float64(sd))
+                        else:
+                            seg = sd
+                        ratio = seg / ref
+                        if alpha >= np.float32(1.0):
+                            lr = -np.inf
+                        else:
+                            lr = np.log1p(-alpha) * ratio
+                        a = -np.expm1(lr)
+                    else:
+                        a = alpha
+                    w = T * np.float64(a)
+                    Cr += w * rgba[0]
+                    Cg += w * rgba[1]
+                    Cb += w * rgba[2]
+                    T = T * (1.0 - np.float64(a))
+                    if 1.0 - T >= cutoff_tol:
+                        break
+                elif method == 1:
+                    if k == n - 1:
+                        seg64 = L - (n - 1) * np.float64(sd)
+                        seg = np.float32(seg64)
+                    else:
+                        seg = sd
+                    total += np.float64(seg) * np.float64(d)
+                    covered += np.float64(seg)
+                elif method == 2:
+                    peak = max(peak, d)
+                else:
+                    if d >= Y:
+                        found = True
+                        break
+                k += 1
+            if method == 0:
+                C_out[i, 0] = Cr
+                C_out[i, 1] = Cg
+                C_out[i, 2] = Cb
+                O_out[i] = 1.0 - T
+            elif method == 1:
+                value_out[i] = np.float32(total / covered) if covered > 0 else np.float32(0.0)
+            elif method == 2:
+                value_out[i] = peak
+            else:
+                value_out[i] = np.float32(1.0) if found else np.float32(0.0)
+
+
+def _run(volume, tf, rays, settings, chunk, skip, stop):
+    """Composite rays ``chunk``; returns C (R, 3), O (R,), value (R,) as march does."""
+    from .render import RenderCancelled, _occupied_span
+    from .sampling import _Sampler
+
+    if stop is not None and stop.is_set():
+        raise RenderCancelled()
+    sampler = _Sampler.of(volume)
+    chunk = np.asarray(chunk)
+    R = chunk.size
+    C = np.zeros((R, 3), np.float32)
+    O = np.zeros(R, np.float32)
+    value = np.zeros(R, np.float32)
+    sd = np.float32(settings.sample_distance)
+    n = rays.n[chunk]
+    k_first = np.zeros(R, np.int64)
+    k_last = n.astype(np.int64).copy()
+    method = METHOD_IDS[settings.method]
+    if skip is not None:
+        k_first, k_last = _occupied_span(skip, rays, chunk, sd, k_last)
+        dist = skip.flat_distance.astype(np.int64)
+        mshape = skip.cells.shape
+        msize = int(skip.size)
+    else:
+        dist = np.zeros(1, np.int64)
+        mshape = (1, 1, 1)
+        msize = 8
+    preint = settings.preintegrating
+    if preint:
+        from .preintegration import table_for
+        table = table_for(tf, settings.sample_distance, settings.reference_distance)
+        ptable, psize, plength, substeps = table._flat, table.size, table._length32, table.substeps
+    else:
+        ptable, psize, plength, substeps = np.zeros((4, 4), np.float32), 2, np.float32(0), 1
+    keys64 = np.array([r[0] for r in tf.rows], np.float64)
+    cols64 = np.array([r[1] for r in tf.rows], np.float64)
+    base = np.ascontiguousarray(np.stack(tf._base, axis=1))
+    delta = np.ascontiguousarray(np.stack(tf._delta, axis=1))
+    strides = sampler.strides
+    shape = sampler.shape
+    from .compositing import _CUTOFF_TOLERANCE
+    _march(sampler.flat, strides[0], strides[1], strides[2], shape[0], shape[1], shape[2],
+           sampler.low, sampler.span, bool(sampler.low != 0.0), bool(sampler.span != 1.0),
+           tf.keys, tf._w_scale, base, delta, rays.entry, rays.step, rays.n, rays.length,
+           rays.offset, chunk.astype(np.int64), k_first.astype(np.int64),
+           k_last.astype(np.int64), method, sd,
+           float(np.float32(settings.opacity_cutoff - _CUTOFF_TOLERANCE)),
+           np.float32(settings.density_matching_value), bool(settings.opacity_correction),
+           np.float32(settings.reference_distance), skip is not None, dist,
+           mshape[0], mshape[1], mshape[2], msize, preint, ptable, psize,
+           np.float32(plength), keys64, cols64, int(substeps),
+           float(settings.reference_distance), C, O, value)
+    if method in (1, 2):
+        rgba = tf.premultiplied(value)
+        C, O = rgba[:, :3].copy(), rgba[:, 3].copy()
+    elif method == 3:
+        hit_c = tf.premultiplied(np.float32(settings.density_matching_value))
+        miss_c = tf.premultiplied(np.float32(0.0))
+        rgba = np.where((value > 0)[:, None], hit_c, miss_c).astype(np.float32)
+        C, O = rgba[:, :3].copy(), rgba[:, 3].copy()
+    # rays without samples (a zero-length chord) keep the background
+    empty = n == 0
+    if empty.any():
+        C[empty] = 0.0
+        O[empty] = 0.0
+    return C, O, value

@@ -1,0 +1,163 @@
+"""The exact maximum of the trilinear density along rays (``Settings.exact_maximum``).
+
+Inside one cell the trilinear density along a ray is a cubic in t (see
+:mod:`raycast_core.reference`), whose largest value on an interval is at an end or where its
+derivative vanishes. To keep whole images affordable the search is pruned: a ray's chord is
+first cut at the planes of the 8^3 macrocells, whose precomputed maxima (voxels plus a
+one-voxel apron) bound every trilinear value inside; only the macrocell intervals whose bound
+exceeds the ray's best known value (its largest sample) are cut at voxel-centre planes into
+cubic pieces and solved exactly. Everything is vectorised over rays.
+
+>>> from raycast_core.volume import Volume
+>>> vol = Volume(np.array([[[0.0]], [[1.0]], [[0.0]]]))      # 3x1x1: a peak at x = 0
+>>> rays = ray_maxima(vol, np.array([[-2.0, 0, 0]]), np.array([[1.0, 0, 0]]))
+>>> float(rays[0])
+1.0
+"""
+
+import numpy as np
+
+from .reference import _cell_cubics, _horner, _piece_bounds
+from .sampling import Macrocells, _to_index, intersect_box
+
+__all__ = ["ray_maxima", "running_maxima"]
+
+_RAY_CHUNK = 2048
+
+
+def _crossings(o, d, ta, tb, spacing, offset, shape):
+    """t of the crossings of planes ``offset + m * spacing`` (each axis) inside (ta, tb).
+
+    ``o``, ``d`` (M, 3): index-space ray of each interval; returns (interval, t) flat.
+    """
+    parts_i, parts_t = [], []
+    for a in range(3):
+        moving = np.flatnonzero(d[:, a] != 0.0)
+        if not moving.size:
+            continue
+        ua = o[moving, a] + ta[moving] * d[moving, a]
+        ub = o[moving, a] + tb[moving] * d[moving, a]
+        lo, hi = np.minimum(ua, ub), np.maximum(ua, ub)
+        m_top = (shape[a] - offset) / spacing
+        m_lo = np.clip(np.floor((lo - offset) / spacing) + 1, 0, m_top).astype(np.int64)
+        m_hi = np.clip(np.ceil((hi - offset) / spacing) - 1, -1, m_top).astype(np.int64)
+        count = np.maximum(m_hi - m_lo + 1, 0)
+        total = int(count.sum())
+        if not total:
+            continue
+        r = np.repeat(moving, count)
+        start = np.repeat(np.cumsum(count) - count, count)
+        m = np.repeat(m_lo, count) + (np.arange(total) - start)
+        t = (offset + m * spacing - o[r, a]) / d[r, a]
+        inside = (t > ta[r]) & (t < tb[r])
+        parts_i.append(r[inside])
+        parts_t.append(t[inside])
+    if not parts_i:
+        return np.zeros(0, np.int64), np.zeros(0)
+    return np.concatenate(parts_i), np.concatenate(parts_t)
+
+
+def _pieces(o, d, ta, tb, spacing, offset, shape, extra=None):
+    """Cut intervals (ta, tb) (M,) at the planes: (interval of each piece, its ends)."""
+    M = len(ta)
+    i, t = _crossings(o, d, ta, tb, spacing, offset, shape)
+    ids = [np.arange(M), np.arange(M), i]
+    ts = [ta, tb, t]
+    if extra is not None:
+        ids.append(extra[0])
+        ts.append(extra[1])
+    ii = np.concatenate(ids)
+    tt = np.concatenate(ts)
+    order = np.lexsort((tt, ii))
+    ii, tt = ii[order], tt[order]
+    keep = (ii[1:] == ii[:-1]) & (tt[1:] > tt[:-1])
+    return ii[:-1][keep], tt[:-1][keep], tt[1:][keep]
+
+
+def _cubic_maxima(volume, o, d, ta, tb):
+    """Largest clipped density of each cubic piece (one cell of each axis) [ta, tb]."""
+    coef = _cell_cubics(volume, o, d, ta, tb)
+    b = _piece_bounds(coef)
+    return np.clip(_horner(coef, b), 0.0, 1.0).max(axis=1)
+
+
+def ray_maxima(volume, origins, directions, lower=None):
+    """Exact maximum density along each ray's chord (float64 (R,); 0 for misses).
+
+    Parameters
+    ----------
+    volume : Volume
+    origins, directions : ndarray (R, 3)
+        World rays; directions are normalised.
+    lower : ndarray (R,), optional
+        A value each ray's maximum is known to reach (its largest sample): it prunes the
+        search, and is returned where nothing exceeds it.
+    """
+    o = np.asarray(origins, np.float64).reshape(-1, 3)
+    dw = np.asarray(directions, np.float64).reshape(-1, 3)
+    dw = dw / np.linalg.norm(dw, axis=1, keepdims=True)
+    R = len(o)
+    best = np.zeros(R) if lower is None else np.asarray(lower, np.float64).copy()
+    for s in range(0, R, _RAY_CHUNK):
+        sl = slice(s, s + _RAY_CHUNK)
+        best[sl] = _chunk_maxima(volume, o[sl], dw[sl], best[sl])
+    return best
+
+
+def _chunk_maxima(volume, o, dw, best):
+    oi, di = _to_index(volume, o, dw)
+    shape = np.asarray(volume.shape, np.float64)
+    t_in, t_out, hit = intersect_box(oi, di, np.zeros(3), shape)
+    best = np.where(hit, best, 0.0)
+    rays = np.flatnonzero(hit)
+    if not rays.size:
+        return best
+    cells = Macrocells.of(volume)
+    size = float(cells.size)
+    # macrocell intervals, bounded by the macrocell maxima
+    iv, ta, tb = _pieces(oi[rays], di[rays], t_in[rays], t_out[rays], size, 0.0, shape)
+    r = rays[iv]
+    mid = oi[r] + (0.5 * (ta + tb))[:, None] * di[r]
+    c = np.clip((mid // size).astype(np.intp), 0, np.asarray(cells.shape) - 1)
+    bound = cells.max[c[:, 0], c[:, 1], c[:, 2]].astype(np.float64) + 1e-6
+    cand = np.flatnonzero(bound > best[r])
+    if not cand.size:
+        return best
+    # best first: the intervals with the highest bounds raise the ray's best soonest
+    order = cand[np.argsort(-bound[cand], kind="stable")]
+    step = max(256, order.size // 8)
+    for g in range(0, order.size, step):
+        grp = order[g:g + step]
+        grp = grp[bound[grp] > best[r[grp]]]
+        if not grp.size:
+            continue
+        rg = r[grp]
+        ip, pa, pb = _pieces(oi[rg], di[rg], ta[grp], tb[grp], 1.0, 0.5, shape)
+        rr = rg[ip]
+        vmax = _cubic_maxima(volume, oi[rr], di[rr], pa, pb)
+        np.maximum.at(best, rr, vmax)
+    return best
+
+
+def running_maxima(volume, origin, direction, t_in, boundaries):
+    """Per segment of one ray, the exact maximum over the chord up to the segment's end.
+
+    ``boundaries`` (n + 1,): the segment ends along the ray (world t, from ``t_in`` to
+    ``t_out``). Returns float64 (n,), non-decreasing.
+    """
+    o = np.asarray(origin, np.float64).reshape(1, 3)
+    dw = np.asarray(direction, np.float64).reshape(1, 3)
+    dw = dw / np.linalg.norm(dw)
+    oi, di = _to_index(volume, o, dw)
+    b = np.asarray(boundaries, np.float64)
+    n = len(b) - 1
+    if n <= 0:
+        return np.zeros(0)
+    shape = np.asarray(volume.shape, np.float64)
+    extra = (np.zeros(n - 1, np.int64), b[1:-1])
+    ip, pa, pb = _pieces(oi, di, b[:1], b[-1:], 1.0, 0.5, shape, extra=extra)
+    vmax = _cubic_maxima(volume, oi[ip], di[ip], pa, pb)
+    seg = np.clip(np.searchsorted(b, 0.5 * (pa + pb), side="right") - 1, 0, n - 1)
+    per = np.zeros(n)
+    np.maximum.at(per, seg, vmax)
+    return np.maximum.accumulate(per)

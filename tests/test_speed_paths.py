@@ -1,0 +1,148 @@
+"""The fast paths change nothing: empty-space skipping, threads, chunks and the optional
+compiled (Numba) kernels give the images of the plain NumPy path (issue 6, "Speed")."""
+
+import importlib
+
+import numpy as np
+import pytest
+
+import raycast_core as rc
+from raycast_core import _numba
+
+render_mod = importlib.import_module("raycast_core.render")
+
+CLEAR_LOW = rc.TransferFunction([(0.0, (0, 0, 0, 0)), (0.2, (0.5, 0.5, 0.5, 0.0)),
+                                 (0.6, (1.0, 0.3, 0.1, 0.4)), (1.0, (1.0, 1.0, 0.8, 0.8))])
+# clear except on a narrow band: most macrocells are empty, in several clear runs
+BAND = rc.TransferFunction([(0.0, (0, 0, 0, 0)), (0.35, (0.1, 0.9, 0.2, 0.0)),
+                            (0.4, (0.2, 0.8, 0.3, 0.9)), (0.45, (0.3, 0.7, 0.4, 0.0))])
+
+OPTIONS = [dict(method="accumulate"), dict(method="accumulate", preintegrated=True),
+           dict(method="accumulate", jitter=True), dict(method="accumulate",
+                                                         opacity_correction=False),
+           dict(method="average"), dict(method="maximum"), dict(method="maximum",
+                                                                exact_maximum=True),
+           dict(method="first"), dict(method="first", jitter=True)]
+IDS = ["-".join(str(v) for v in o.values()) for o in OPTIONS]
+
+
+def corner_blobs(n=40):
+    x, y, z = np.meshgrid(*[np.linspace(-1, 1, n)] * 3, indexing="ij")
+    r1 = np.sqrt((x - 0.5) ** 2 + (y - 0.5) ** 2 + (z - 0.4) ** 2)
+    r2 = np.sqrt((x + 0.5) ** 2 + (y + 0.3) ** 2 + (z + 0.5) ** 2)
+    data = np.clip(1.0 - r1 / 0.35, 0, 1) + 0.7 * np.clip(1.0 - r2 / 0.3, 0, 1)
+    return rc.Volume((np.clip(data, 0, 1) * 255).astype(np.uint8))
+
+
+def camera(w=24, h=20):
+    return rc.Camera.look_at((1.1, -3.2, 1.3), (0, 0, 0), fov=50.0, width=w, height=h)
+
+
+@pytest.fixture
+def no_skipping(monkeypatch):
+    monkeypatch.setattr(render_mod, "_occupancy", lambda *a: None)
+
+
+@pytest.mark.parametrize("tf", [CLEAR_LOW, BAND], ids=["clear_low", "band"])
+@pytest.mark.parametrize("options", OPTIONS, ids=IDS)
+def test_empty_space_skipping_changes_nothing(options, tf, monkeypatch):
+    vol, cam = corner_blobs(), camera()
+    s = rc.Settings(sample_distance=0.013, density_matching_value=0.3, opacity_cutoff=0.95,
+                    **options)
+    assert options["method"] not in ("accumulate", "first") or \
+        render_mod._occupancy(vol, tf, s) is not None
+    fast = rc.render(vol, tf, cam, s, engine="numpy")
+    monkeypatch.setattr(render_mod, "_occupancy", lambda *a: None)
+    plain = rc.render(vol, tf, cam, s, engine="numpy")
+    np.testing.assert_allclose(fast, plain, atol=1e-6)
+
+
+def test_threads_and_chunks_change_nothing(monkeypatch):
+    vol, cam = corner_blobs(), camera(40, 36)
+    s = rc.Settings(sample_distance=0.02)
+    one = rc.render(vol, CLEAR_LOW, cam, s, threads=1, engine="numpy")
+    two = rc.render(vol, CLEAR_LOW, cam, s, threads=2, engine="numpy")
+    np.testing.assert_array_equal(one, two)
+    monkeypatch.setattr(render_mod, "_CHUNK_RAYS", 97)
+    monkeypatch.setattr(render_mod, "_BLOCK_SAMPLES", 1000)
+    np.testing.assert_allclose(rc.render(vol, CLEAR_LOW, cam, s, engine="numpy"), one,
+                               atol=1e-6)
+
+
+def test_chebyshev_distance_against_brute_force():
+    rng = np.random.default_rng(3)
+    occ = rng.random((7, 5, 6)) < 0.05
+    occ[0, 0, 0] = True
+    dist = render_mod._chebyshev_distance(occ)
+    where = np.argwhere(occ)
+    for c in np.ndindex(occ.shape):
+        want = np.abs(where - np.array(c)).max(axis=1).min()
+        assert dist[c] == want
+    assert np.all(render_mod._chebyshev_distance(np.zeros((3, 3, 3), bool)) == 255)
+
+
+@pytest.mark.parametrize("preintegrated", [False, True])
+def test_jumps_only_pass_samples_in_empty_macrocells(preintegrated):
+    vol = corner_blobs()
+    s = rc.Settings(sample_distance=0.017, preintegrated=preintegrated)
+    skip = render_mod._occupancy(vol, CLEAR_LOW, s)
+    cam = camera(16, 16)
+    o, d = cam.pixel_rays(1)
+    rays = render_mod._Rays(vol, o.reshape(-1, 3), d.reshape(-1, 3), s)
+    rows = np.flatnonzero(rays.hit)
+    lead = 1 if preintegrated else 0
+    cells = skip.cells
+    sd = np.float32(s.sample_distance)
+    jumped = 0
+    for k0 in (0, 5, 40, 90):
+        k = np.full(rows.size, k0, np.int64)
+        k_new = skip.advance(rays, rows, k, lead, sd)
+        assert np.all(k_new >= k)
+        for i in np.flatnonzero(k_new > k):
+            ks = np.arange(k[i] - lead, min(k_new[i], rays.n[rows[i]]))
+            ks = ks[ks >= -1]
+            pos = rays.positions(rows[i:i + 1], ks[:, None], sd)[:, 0]
+            if ks.size:
+                pts = rays.entry[rows[i]] + pos[:, None] * rays.step[rows[i]]
+                c = np.clip((pts // cells.size).astype(int), 0, np.array(cells.shape) - 1)
+                assert not skip.occupied[c[:, 0], c[:, 1], c[:, 2]].any()
+                jumped += 1
+    assert jumped > 20
+
+
+def test_engine_numpy_is_used_without_numba(monkeypatch):
+    monkeypatch.setattr(_numba, "_AVAILABLE", False)
+    vol, cam = corner_blobs(16), camera(6, 5)
+    img = rc.render(vol, CLEAR_LOW, cam, rc.Settings(), engine="auto")
+    np.testing.assert_array_equal(img, rc.render(vol, CLEAR_LOW, cam, rc.Settings(),
+                                                 engine="numpy"))
+    with pytest.raises(RuntimeError, match="Numba"):
+        rc.render(vol, CLEAR_LOW, cam, rc.Settings(), engine="numba")
+
+
+needs_numba = pytest.mark.skipif(not _numba.available(), reason="numba is not installed")
+
+
+@needs_numba
+@pytest.mark.parametrize("tf", [CLEAR_LOW, BAND], ids=["clear_low", "band"])
+@pytest.mark.parametrize("options", OPTIONS, ids=IDS)
+def test_numba_gives_the_numpy_image(options, tf):
+    vol, cam = corner_blobs(), camera()
+    s = rc.Settings(sample_distance=0.011, density_matching_value=0.3, opacity_cutoff=0.95,
+                    supersampling=2, background=(0.1, 0.2, 0.3), **options)
+    a = rc.render(vol, tf, cam, s, engine="numba")
+    b = rc.render(vol, tf, cam, s, engine="numpy")
+    np.testing.assert_allclose(a, b, atol=1e-5)
+
+
+@needs_numba
+@pytest.mark.parametrize("dtype", [np.uint8, np.uint16, np.int16, np.float32, np.float64])
+def test_numba_handles_every_stored_dtype(dtype):
+    base = corner_blobs(20).data.astype(np.float64) / 255
+    data = (base * 1000 - (300 if dtype == np.int16 else 0)).astype(dtype)
+    vol = rc.Volume(data)
+    for method in rc.METHODS:
+        s = rc.Settings(method=method, sample_distance=0.03, density_matching_value=0.3)
+        np.testing.assert_allclose(rc.render(vol, CLEAR_LOW, camera(8, 8), s, engine="numba"),
+                                   rc.render(vol, CLEAR_LOW, camera(8, 8), s, engine="numpy"),
+                                   atol=1e-5)
