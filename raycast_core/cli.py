@@ -56,6 +56,15 @@ def _add_render_args(p):
     g.add_argument("--supersampling", type=int, default=1, help="s x s rays per pixel, 1-4")
     g.add_argument("--background", nargs=3, type=float, default=(0.0, 0.0, 0.0),
                    metavar=("R", "G", "B"), help="background colour (default black)")
+    o = p.add_argument_group("accuracy options (see `bench accuracy`)")
+    o.add_argument("--preintegrated", action="store_true",
+                   help="accumulate: pre-integrated table over each segment's front and back density")
+    o.add_argument("--hit-refinement", choices=("none", "linear", "bisect"), default="none",
+                   help="first: refine the crossing between the two samples around it")
+    o.add_argument("--exact-maximum", action="store_true",
+                   help="maximum: the exact in-cell maximum of the trilinear field along the ray")
+    o.add_argument("--jitter", action="store_true",
+                   help="a per-ray random sample offset within each segment (against banding)")
     g.add_argument("--tf", default=None,
                    help="transfer function: a preset name (see `datasets`) or a JSON file; "
                         "default the dataset's recommended table")
@@ -121,7 +130,9 @@ def _settings(args):
                         early_ray_termination=args.early_ray_termination,
                         opacity_correction=not args.no_opacity_correction,
                         reference_distance=args.reference_distance,
-                        background=tuple(args.background), supersampling=args.supersampling)
+                        background=tuple(args.background), supersampling=args.supersampling,
+                        preintegrated=args.preintegrated, hit_refinement=args.hit_refinement,
+                        exact_maximum=args.exact_maximum, jitter=args.jitter)
     except ValueError as exc:
         raise CLIError(str(exc)) from None
 
@@ -198,6 +209,9 @@ def cmd_ray(args):
     print(rec.formulas())
     print()
     print(rec.table_text(decimals=args.decimals))
+    if getattr(rec, "hit_position", None) is not None:
+        print(f"\nfirst crossing of Y = {settings.density_matching_value:g} at t = "
+              f"{rec.hit_t:.5f}, position " + " ".join(f"{c:.5f}" for c in rec.hit_position))
     color = np.mean([r.color for r in records], axis=0)
     print()
     print("pixel colour (r, g, b, a): " + " ".join(f"{c:.3f}" for c in color))
