@@ -475,9 +475,14 @@ def _on_load_post(*_args):
             with suspended():
                 p.loading = p.rendering = False
                 p.load_progress = p.render_progress = 0.0
-    # .vdb files live in the session's temp folder: write them again
+    # .vdb files live in the session's temp folder: write them again; colours of files saved
+    # before they were linearised are rewritten too
     for scene in bpy.data.scenes:
-        if hasattr(scene, "raycast") and scene.raycast.show_volume and is_set_up(scene):
+        if hasattr(scene, "raycast") and is_set_up(scene) and (
+                scene.raycast.show_volume or sc.colors_outdated(scene)):
+            # matrix_world is not saved (runtime data): evaluate it before casting from it
+            if scene.view_layers:
+                scene.view_layers[0].update()
             update_scene(scene)
 
 

@@ -14,6 +14,7 @@ and samples show their colours in Solid mode too.
 """
 
 import bpy
+import numpy as np
 
 __all__ = ["ensure_rays_group", "ensure_samples_group", "ensure_material", "find_by_role",
            "NODES_VERSION", "set_color_ramp", "COLOR_ATTRIBUTE"]
@@ -351,21 +352,25 @@ MAX_RAMP_STOPS = 32
 def set_color_ramp(ramp, keys, colors):
     """Make a Color Ramp show a transfer function table (sorted keys, RGBA rows).
 
-    Equal keys (steps) are nudged apart by 1e-4 so the ramp keeps their order;
-    tables longer than the ramp allows are resampled by the caller.
+    ``colors`` are the table's (the core's sRGB display values); a Color Ramp holds
+    scene-linear colours, so each stop gets :func:`.colors.rgba_to_linear` of its row
+    (alpha as it is). Equal keys (steps) are nudged apart by 1e-4 so the ramp keeps
+    their order; tables longer than the ramp allows are resampled by the caller.
     """
+    from .colors import rgba_to_linear
     keys = [float(k) for k in keys]
     if not keys or len(keys) > MAX_RAMP_STOPS:
         raise ValueError(f"a Color Ramp holds 1 to {MAX_RAMP_STOPS} stops; got {len(keys)}")
     for i in range(1, len(keys)):
         if keys[i] <= keys[i - 1]:
             keys[i] = min(keys[i - 1] + 1e-4, 1.0)
+    linear = rgba_to_linear(np.asarray(colors, np.float64).reshape(len(keys), 4))
     ramp.interpolation = "LINEAR"
     elements = ramp.elements
     while len(elements) > 1:
         elements.remove(elements[-1])
     # keys are strictly increasing now, so each new stop lands after the previous one
     elements[0].position = keys[0]
-    elements[0].color = tuple(float(v) for v in colors[0])
-    for k, c in zip(keys[1:], colors[1:]):
+    elements[0].color = tuple(float(v) for v in linear[0])
+    for k, c in zip(keys[1:], linear[1:]):
         elements.new(k).color = tuple(float(v) for v in c)

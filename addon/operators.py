@@ -7,6 +7,7 @@ a window) and turns its errors into reports.
 import bpy
 from bpy.props import IntProperty
 
+from . import colors
 from . import live
 
 __all__ = ["RAYCAST_OT_setup_scene", "RAYCAST_OT_select_pixel", "RAYCAST_OT_update", "classes"]
@@ -25,8 +26,20 @@ def _show_colours_in_solid_mode(context):
                     shading.color_type = "VERTEX"
 
 
+def _view_note(changed):
+    """The set-up report's words on the colour management it set (see colors.use_standard_view)."""
+    if not changed:
+        return "view transform already Standard: Blender shows the core's colours"
+    was = ", ".join(f"{key} {old:g}" if isinstance(old, float) else f"{key} {old}"
+                    for key, old, _new in changed)
+    return ("view transform set to Standard (look None, exposure 0, gamma 1; was "
+            f"{was}) so Blender shows the core's colours")
+
+
 class RAYCAST_OT_setup_scene(bpy.types.Operator):
-    """Build the ray casting scene: grid box, virtual camera, pixel screen, rays and samples"""
+    """Build the ray casting scene: grid box, virtual camera, pixel screen, rays and samples.
+    Also sets the scene's view transform to Standard (look None, exposure 0, gamma 1), so
+    Blender shows the core's colours as they are instead of tone-mapping them (AgX, Filmic)"""
 
     bl_idname = "raycast.setup_scene"
     bl_label = "Set Up Ray Casting Scene"
@@ -39,9 +52,11 @@ class RAYCAST_OT_setup_scene(bpy.types.Operator):
             self.report({"ERROR"}, str(exc))
             return {"CANCELLED"}
         _show_colours_in_solid_mode(context)
+        changed = colors.use_standard_view(context.scene)  # at set-up only, never on updates
         t = live.timing(context.scene)
         self.report({"INFO"}, f"Ray casting scene ready: {len(objs)} objects, "
-                              f"{t.get('rays', 0)} rays, {t.get('samples', 0)} samples")
+                              f"{t.get('rays', 0)} rays, {t.get('samples', 0)} samples; "
+                              f"{_view_note(changed)}")
         return {"FINISHED"}
 
 

@@ -91,9 +91,12 @@ class TransferFunctionRow(bpy.types.PropertyGroup):
     density: FloatProperty(
         name="Density", description="The density this row's colour belongs to",
         min=0.0, max=1.0, default=0.0, precision=3, update=_row_changed)
+    # COLOR_GAMMA: the numbers are display (sRGB) values, as the core and the thesis take
+    # them, and the swatch shows them as they are (COLOR would take them as linear)
     color: FloatVectorProperty(
-        name="Color", description="The RGBA colour of this density; alpha is its opacity",
-        subtype="COLOR", size=4, min=0.0, max=1.0, default=(1.0, 1.0, 1.0, 1.0),
+        name="Color", description="The RGBA colour of this density (display values, as in "
+        "the core's images); alpha is its opacity",
+        subtype="COLOR_GAMMA", size=4, min=0.0, max=1.0, default=(1.0, 1.0, 1.0, 1.0),
         update=_row_changed)
 
 
@@ -101,7 +104,7 @@ class SavedTableRow(bpy.types.PropertyGroup):
     """A row of a remembered table (no callbacks: it is not the table in use)."""
 
     density: FloatProperty(name="Density", min=0.0, max=1.0, precision=3)
-    color: FloatVectorProperty(name="Color", subtype="COLOR", size=4, min=0.0, max=1.0,
+    color: FloatVectorProperty(name="Color", subtype="COLOR_GAMMA", size=4, min=0.0, max=1.0,
                                default=(1.0, 1.0, 1.0, 1.0))
 
 
@@ -186,7 +189,8 @@ class RayCastingSettings(bpy.types.PropertyGroup):
         name="Draw Sub-Rays", description="Draw every supersampling ray instead of one ray "
         "per pixel", default=False, update=_changed)
     background: FloatVectorProperty(
-        name="Background", description="The colour behind the voxel grid", subtype="COLOR",
+        name="Background", description="The colour behind the voxel grid (display values, "
+        "as in the core's images)", subtype="COLOR_GAMMA",
         size=3, min=0.0, max=1.0, default=(0.0, 0.0, 0.0), update=_changed)
 
     # -- transfer function

@@ -12,6 +12,11 @@ kept with a fake user so the .blend keeps it); the panel draws it with
   Color Ramp stops and from the panel's draw (which schedules it on a timer, as
   draw() may not write data).
 
+The table holds the core's colours (sRGB display values), a Color Ramp scene-linear
+ones (its swatches and gradient are colour managed): stops get the rows' colours
+linearised (:func:`.nodes.set_color_ramp`) and edited stops give back
+:func:`.colors.rgba_to_srgb` of theirs, so a row survives the trip to the ramp and back.
+
 Rows with equal keys (a step) are shown as stops 1e-4 apart; stops the user did not
 touch give back their rows exactly, so steps survive editing other stops. A table of
 more than 32 rows (the most a Color Ramp holds) is shown resampled and is not
@@ -21,6 +26,7 @@ written back (:func:`ramp_is_partial`).
 import bpy
 import numpy as np
 
+from . import colors
 from . import nodes
 from . import raycast_core as rc
 
@@ -133,20 +139,33 @@ def needs_pull(props):
 def rows_from_ramp(ramp, written=None):
     """The table rows a ramp's stops stand for.
 
-    Stops equal to the ones written from ``written`` (signature, rows) give back those
-    rows exactly (so steps and exact keys survive); edited stops give their own.
+    A stop's position or colour equal to the one written from ``written`` (signature,
+    rows) gives back that row's density or colour exactly (so steps, exact keys and
+    colours survive); edited ones give their own (colours encoded back to sRGB).
     """
     sig = _signature(ramp)
+
+    def row(pos, col):  # the stop's linear colour as the table's display values
+        display = colors.rgba_to_srgb(col)
+        return min(max(pos, 0.0), 1.0), tuple(min(max(float(c), 0.0), 1.0) for c in display)
+
     if written is not None and len(written[1]) <= nodes.MAX_RAMP_STOPS:
         old_sig, old_rows = written
         out = []
         for i, (pos, col) in enumerate(sig):
-            if i < len(old_sig) and i < len(old_rows) and _same([(pos, col)], [old_sig[i]]):
-                out.append(old_rows[i])
-            else:
-                out.append((min(max(pos, 0.0), 1.0), tuple(min(max(c, 0.0), 1.0) for c in col)))
+            if i >= len(old_sig) or i >= len(old_rows):
+                out.append(row(pos, col))
+                continue
+            # an untouched position or colour gives back the row's own value exactly
+            (old_pos, old_col), (old_density, old_color) = old_sig[i], old_rows[i]
+            density, color = row(pos, col)
+            if abs(pos - old_pos) <= _TOL:
+                density = old_density
+            if _same([(0.0, col)], [(0.0, old_col)]):
+                color = old_color
+            out.append((density, color))
         return out
-    return [(min(max(p, 0.0), 1.0), tuple(min(max(c, 0.0), 1.0) for c in col)) for p, col in sig]
+    return [row(p, col) for p, col in sig]
 
 
 def pull(scene):

@@ -5,6 +5,10 @@ Objects live in the collection "Ray Casting" and carry the custom property
 ``volume``); there is one object per role, never one per ray or sample.
 Materials and node groups carry a role too, so running the set-up again reuses
 them instead of making ``.001`` copies.
+
+The arrays from :mod:`.compute` hold the core's colours (sRGB display values);
+the writers here store them as Blender's scene-linear colours
+(:func:`.colors.rgba_to_linear`, alpha unchanged).
 """
 
 import math
@@ -13,14 +17,19 @@ import bpy
 import numpy as np
 from mathutils import Matrix, Vector
 
+from . import colors
 from . import geometry as geo
 from . import nodes
 
 __all__ = ["COLLECTION_NAME", "ROLES", "find_object", "find_collection", "setup_objects",
            "write_grid", "write_rays", "write_samples", "write_screen", "set_modifier_inputs",
-           "modifier"]
+           "modifier", "COLORS_KEY", "colors_outdated"]
 
 COLLECTION_NAME = "Ray Casting"
+#: Custom property on the rays', samples' and screen's data: how their colours were written.
+#: Files saved before colours were linearised lack it (their colours are the raw values).
+COLORS_KEY = "raycast_colors"
+_LINEAR = "linear"
 ROLES = ("grid", "camera", "screen", "rays", "samples", "volume")
 MODIFIER_NAME = "Ray Casting"
 
@@ -174,6 +183,21 @@ def setup_objects(scene, half_extent):
 
 
 # -- writing --------------------------------------------------------------------------------
+def _mark_linear(data):
+    if data.get(COLORS_KEY) != _LINEAR:
+        data[COLORS_KEY] = _LINEAR
+
+
+def colors_outdated(scene):
+    """Whether a rays, samples or screen object holds colours written before they were
+    linearised (an older file): a recast rewrites them."""
+    for role in ("rays", "samples", "screen"):
+        ob = find_object(scene, role)
+        if ob is not None and ob.data is not None and ob.data.get(COLORS_KEY) != _LINEAR:
+            return True
+    return False
+
+
 def write_grid(ob, half_extent):
     """Size the grid box to the volume (its matrix_world stays the user's)."""
     mesh = ob.data
@@ -199,11 +223,13 @@ def write_rays(ob, arrays):
             data.edges.add(k)
             data.edges.foreach_set("vertices", np.arange(2 * k, dtype=np.int32))
         geo.write_attribute(data, "position", arrays["positions"], "POINT", "FLOAT_VECTOR")
-    geo.write_attribute(data, nodes.COLOR_ATTRIBUTE, arrays["color"], "POINT", "FLOAT_COLOR")
+    geo.write_attribute(data, nodes.COLOR_ATTRIBUTE, colors.rgba_to_linear(arrays["color"]),
+                        "POINT", "FLOAT_COLOR")
     geo.write_attribute(data, "radius", arrays["radius"], "POINT", "FLOAT")
     geo.write_attribute(data, "raycast_start", arrays["start"], "POINT", "FLOAT")
     for name in ("pixel", "ray", "section"):
         geo.write_attribute(data, "raycast_" + name, arrays[name], "POINT", "INT")
+    _mark_linear(data)
     if ob.type == "CURVES":
         data.update_tag()
     else:
@@ -215,12 +241,14 @@ def write_samples(ob, arrays):
     """Rewrite the samples object (loose vertices) from :func:`.compute.sample_arrays`."""
     mesh = ob.data
     geo.set_mesh_points(mesh, arrays["positions"])
-    geo.write_attribute(mesh, nodes.COLOR_ATTRIBUTE, arrays["color"], "POINT", "FLOAT_COLOR")
+    geo.write_attribute(mesh, nodes.COLOR_ATTRIBUTE, colors.rgba_to_linear(arrays["color"]),
+                        "POINT", "FLOAT_COLOR")
     geo.set_active_color(mesh, nodes.COLOR_ATTRIBUTE)
     for name in ("radius", "start", "density"):
         geo.write_attribute(mesh, "raycast_" + name, arrays[name], "POINT", "FLOAT")
     for name in ("pixel", "ray", "index"):
         geo.write_attribute(mesh, "raycast_" + name, arrays[name], "POINT", "INT")
+    _mark_linear(mesh)
     mesh.update()
 
 
@@ -228,13 +256,15 @@ def write_samples(ob, arrays):
 SCREEN_CORNER_COLOR = "raycast_pixel_color"
 
 
-def write_screen(ob, corners, colors, rows, cols):
-    """Rewrite the pixel screen: its quads and each face's pixel colour."""
+def write_screen(ob, corners, pixel_colors, rows, cols):
+    """Rewrite the pixel screen: its quads and each face's pixel colour (the core's, linearised)."""
     mesh = ob.data
     geo.set_mesh_grid(mesh, corners, rows, cols)
-    geo.write_attribute(mesh, nodes.COLOR_ATTRIBUTE, colors, "FACE", "FLOAT_COLOR")
+    linear = colors.rgba_to_linear(np.asarray(pixel_colors).reshape(-1, 4)).astype(np.float32)
+    geo.write_attribute(mesh, nodes.COLOR_ATTRIBUTE, linear, "FACE", "FLOAT_COLOR")
     # Solid mode and Workbench show only point or corner colours: the same colours per corner
-    corner = np.repeat(np.asarray(colors, np.float32).reshape(-1, 4), 4, axis=0)
+    corner = np.repeat(linear, 4, axis=0)
     geo.write_attribute(mesh, SCREEN_CORNER_COLOR, corner, "CORNER", "FLOAT_COLOR")
     geo.set_active_color(mesh, SCREEN_CORNER_COLOR)
+    _mark_linear(mesh)
     mesh.update()

@@ -4,7 +4,8 @@ The core writes the grid's densities to a ``.vdb`` whose transform maps voxels
 into the grid frame (``raycast_core.io.save_vdb``); the Blender Volume object
 is parented to the grid box with an identity local transform, so it lines up
 with the box and follows it. Its material maps density through a Color Ramp
-built from the transfer function table.
+built from the transfer function table (colours linearised, as Blender's
+materials take them).
 """
 
 import os
@@ -52,12 +53,20 @@ def _ensure_vdb(volume):
 
 
 def update_ramp(material, tf):
-    """Make the volume material's Color Ramp show the transfer function (if it changed)."""
+    """Make the volume material's Color Ramp show the transfer function (if it changed).
+
+    The stops get the table's colours linearised (:func:`.nodes.set_color_ramp`): the
+    material works in scene-linear colours. Between stops a Color Ramp interpolates the
+    linear colours, the core the display ones: the colours between two rows of very
+    different colour differ slightly (the Volume object is a look at the grid, not the
+    core's image).
+    """
     node = material.node_tree.nodes.get("Transfer Function")
     if node is None:
         return
     # a rebuilt ramp recompiles the shader: only when the table really changed
-    key = f"{zlib.crc32(repr(tf.rows).encode()):08x}"  # ID properties hold 32-bit ints
+    # "linear": stops hold linearised colours (ramps of older files held the raw values)
+    key = f"linear {zlib.crc32(repr(tf.rows).encode()):08x}"  # ID properties hold 32-bit ints
     if material.get("raycast_table") == key and len(node.color_ramp.elements) == min(
             len(tf), nodes.MAX_RAMP_STOPS):
         return

@@ -32,3 +32,14 @@ def datablock_counts():
     return {name: len(getattr(bpy.data, name)) for name in
             ("objects", "meshes", "hair_curves", "curves", "node_groups", "materials", "images",
              "cameras", "collections", "volumes")}
+
+
+def to_linear(colors):
+    """The core's (sRGB display) colours as Blender stores them: RGB linearised, alpha kept.
+
+    The exact sRGB transfer function, written out here on its own (not the add-on's).
+    """
+    c = np.array(colors, np.float64)
+    rgb = c[..., :3]
+    c[..., :3] = np.where(rgb <= 0.04045, rgb / 12.92, ((rgb + 0.055) / 1.055) ** 2.4)
+    return c

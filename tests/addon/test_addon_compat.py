@@ -8,7 +8,7 @@ try:
 except Exception as exc:  # not installed, or its libraries fail to load
     pytest.skip(f"the add-on tests need Blender's Python module 'bpy' (pip install bpy==5.0.1): "
                 f"{exc}", allow_module_level=True)
-from addon_helpers import attr, datablock_counts, evaluated, obj  # noqa: E402
+from addon_helpers import attr, datablock_counts, evaluated, obj, to_linear  # noqa: E402
 
 RING = 6  # vertices of a tube's profile circle
 
@@ -30,7 +30,7 @@ def test_rays_from_mesh_edges_without_add_curves(ext, empty_scene, monkeypatch):
     assert mesh.color_attributes.active_color_name == "raycast_color"
     cols = attr(mesh, "raycast_color")
     pix = attr(mesh, "raycast_pixel")
-    expect = np.array([frame.records[i].color[:3] for i in pix])
+    expect = to_linear([frame.records[i].color[:3] for i in pix])
     assert np.allclose(cols[:, :3], expect, atol=1e-5)
 
 

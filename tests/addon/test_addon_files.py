@@ -10,7 +10,7 @@ try:
 except Exception as exc:  # not installed, or its libraries fail to load
     pytest.skip(f"the add-on tests need Blender's Python module 'bpy' (pip install bpy==5.0.1): "
                 f"{exc}", allow_module_level=True)
-from addon_helpers import attr, datablock_counts, obj  # noqa: E402
+from addon_helpers import attr, datablock_counts, obj, to_linear  # noqa: E402
 
 CHANGED = {
     "dataset": "shells", "method": "first", "sample_distance": 0.137,
@@ -82,14 +82,14 @@ def test_volume_object_follows_grid_and_table(ext, scene):
     grid.rotation_euler = (0.3, 0.0, 0.7)
     bpy.context.view_layer.update()
     assert np.allclose(np.array(vol_ob.matrix_world), np.array(grid.matrix_world), atol=1e-6)
-    # the material's Color Ramp is the transfer function
+    # the material's Color Ramp is the transfer function, its colours linearised
     ramp = data.materials[0].node_tree.nodes["Transfer Function"].color_ramp
     rows = sorted((r.density, tuple(r.color)) for r in p.transfer_function)
     assert [round(e.position, 4) for e in ramp.elements] == [round(d, 4) for d, _ in rows]
     for e, (_, c) in zip(ramp.elements, rows):
-        assert tuple(e.color) == pytest.approx(c, abs=1e-6)
-    p.transfer_function[1].color = (1.0, 0.0, 1.0, 0.5)
-    assert tuple(ramp.elements[1].color) == pytest.approx((1.0, 0.0, 1.0, 0.5))
+        assert tuple(e.color) == pytest.approx(tuple(to_linear(c)), abs=1e-6)
+    p.transfer_function[1].color = (0.5, 0.0, 1.0, 0.5)
+    assert tuple(ramp.elements[1].color) == pytest.approx((0.21404, 0.0, 1.0, 0.5), abs=1e-5)
     # off hides it; toggling again makes nothing new
     made = datablock_counts()
     assert made["volumes"] == before["volumes"] + 1 and made["objects"] == before["objects"] + 1

@@ -9,7 +9,7 @@ try:
 except Exception as exc:  # not installed, or its libraries fail to load
     pytest.skip(f"the add-on tests need Blender's Python module 'bpy' (pip install bpy==5.0.1): "
                 f"{exc}", allow_module_level=True)
-from addon_helpers import attr, datablock_counts, evaluated, obj  # noqa: E402
+from addon_helpers import attr, datablock_counts, evaluated, obj, to_linear  # noqa: E402
 from test_addon_scene import core_inputs, curves_by_ray  # noqa: E402
 
 
@@ -29,8 +29,8 @@ def test_setting_change_recasts(ext, scene):
     assert ext.live.frame(scene).settings.method == "maximum"
     vol, tf, cam, settings = core_inputs(ext, scene)
     img = ext.rc.render(vol, tf, cam, settings)
-    assert np.allclose(attr(obj(scene, "screen").data, "raycast_color"), img.reshape(-1, 4),
-                       atol=1e-4)  # the test derives the fov from cam.angle
+    assert np.allclose(attr(obj(scene, "screen").data, "raycast_color"),
+                       to_linear(img.reshape(-1, 4)), atol=1e-4)  # fov from cam.angle here
 
 
 def test_table_edit_recolours(ext, scene):
@@ -52,8 +52,8 @@ def test_table_edit_recolours(ext, scene):
     vol, tf, cam, settings = core_inputs(ext, scene)
     assert len(tf) == 3
     img = ext.rc.render(vol, tf, cam, settings)
-    assert np.allclose(attr(obj(scene, "screen").data, "raycast_color"), img.reshape(-1, 4),
-                       atol=1e-4)  # the test derives the fov from cam.angle
+    assert np.allclose(attr(obj(scene, "screen").data, "raycast_color"),
+                       to_linear(img.reshape(-1, 4)), atol=1e-4)  # fov from cam.angle here
 
 
 @pytest.mark.parametrize("role", ["grid", "camera"])
@@ -209,9 +209,9 @@ def test_select_pixel_highlights_its_ray(ext, scene):
     ev_pix = attr(mesh, "raycast_pixel")
     rec_col = frame.records[hit].color
     sel = ev_pix == hit
-    assert np.allclose(ev_col[sel, :3], rec_col[:3], atol=1e-5)
+    assert np.allclose(ev_col[sel, :3], to_linear(rec_col[:3]), atol=1e-5)
     others = ev_pix != hit
-    orig = np.array([frame.records[i].color for i in ev_pix[others]])
+    orig = to_linear([frame.records[i].color for i in ev_pix[others]])
     assert np.all(np.abs(ev_col[others, :3] - 0.25) <= np.abs(orig[:, :3] - 0.25) + 1e-6)
     with pytest.raises(RuntimeError, match="outside"):
         bpy.ops.raycast.select_pixel(row=40 % 32, col=31)

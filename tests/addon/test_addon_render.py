@@ -1,4 +1,8 @@
-"""A Workbench render of the scene shows each ray's colour where the ray projects."""
+"""Workbench renders of the scene show the core's colours: each ray's where the ray projects,
+and the pixel screen seen through the virtual camera is the core's image.
+
+The add-on writes the core's (sRGB display) colours linearised and the set-up sets the
+Standard view, so with an sRGB display Blender's 8-bit output is the core's values again."""
 
 import numpy as np
 import pytest
@@ -13,11 +17,6 @@ from bpy_extras.object_utils import world_to_camera_view  # noqa: E402
 from mathutils import Vector  # noqa: E402
 
 W_PX, H_PX = 640, 480
-
-
-def _srgb(linear):
-    c = np.clip(np.asarray(linear, np.float64), 0.0, 1.0)
-    return np.where(c <= 0.0031308, 12.92 * c, 1.055 * c ** (1 / 2.4) - 0.055)
 
 
 def _project(scene, cam, points):
@@ -66,7 +65,8 @@ def test_workbench_render_shows_ray_colours(ext, scene, tmp_path):
     scene.display.render_aa = "OFF"
     scene.display.shading.light = "FLAT"
     scene.display.shading.color_type = "VERTEX"  # "Attribute": the active colour attribute
-    scene.view_settings.view_transform = "Standard"
+    assert scene.view_settings.view_transform == "Standard"  # the set-up's
+    scene.render.dither_intensity = 0.0
     scene.render.image_settings.file_format = "PNG"
     scene.render.filepath = str(tmp_path / "rays.png")
     bpy.ops.render.render(write_still=True)
@@ -89,8 +89,48 @@ def test_workbench_render_shows_ray_colours(ext, scene, tmp_path):
                 continue
             px = img[int(q[1]), int(q[0])]
             assert px[3] > 0.99, f"ray {i}: nothing drawn at {q}"
-            assert px[:3] == pytest.approx(_srgb(rec.color[:3]), abs=6 / 255), f"ray {i} at {q}"
+            # linear(v) written, shown as v: the pixel is the record's colour itself
+            assert px[:3] == pytest.approx(rec.color[:3], abs=2 / 255), f"ray {i} at {q}"
             checked += 1
             break
 
     assert checked >= max(3, len(hits) // 2)
+
+
+def test_screen_seen_through_the_virtual_camera_is_the_cores_image(ext, scene, tmp_path):
+    """End to end: after set-up, Blender's render of the pixel screen equals the core's render."""
+    from PIL import Image
+    from test_addon_scene import core_inputs
+
+    p = scene.raycast
+    p.screen_width, p.screen_height = 12, 9
+    p.background = (0.25, 0.5, 0.75)  # the misses show it
+    rows = p.transfer_function
+    rows.clear()
+    for d, c in [(0.0, (0.0, 0.0, 0.0, 0.0)), (0.3, (0.9, 0.35, 0.1, 0.4)),
+                 (0.6, (0.2, 0.8, 0.45, 0.7)), (1.0, (0.6, 0.5, 1.0, 0.9))]:
+        r = rows.add()
+        r.density, r.color = d, c
+    for role in ("rays", "samples", "grid"):
+        obj(scene, role).hide_render = True
+    assert scene.camera is obj(scene, "camera")
+    r = scene.render
+    r.engine = "BLENDER_WORKBENCH"
+    r.resolution_x, r.resolution_y = p.screen_width, p.screen_height  # a render pixel per quad
+    r.resolution_percentage = 100
+    r.pixel_aspect_x = r.pixel_aspect_y = 1.0
+    r.film_transparent = False
+    r.dither_intensity = 0.0
+    scene.display.render_aa = "OFF"
+    scene.display.shading.light = "FLAT"
+    scene.display.shading.color_type = "VERTEX"
+    r.image_settings.file_format = "PNG"
+    r.filepath = str(tmp_path / "screen.png")
+    bpy.ops.render.render(write_still=True)
+    shown = np.asarray(Image.open(tmp_path / "screen.png").convert("RGB"), np.float64) / 255.0
+
+    vol, tf, cam, settings = core_inputs(ext, scene)
+    core = np.clip(ext.rc.render(vol, tf, cam, settings)[..., :3], 0.0, 1.0)  # row 0 at the top
+    assert shown.shape == core.shape == (9, 12, 3)
+    assert np.ptp(core) > 0.3  # a varied picture, mid-tones included
+    assert np.abs(shown - core).max() <= 2 / 255

@@ -10,7 +10,7 @@ try:
 except Exception as exc:  # not installed, or its libraries fail to load
     pytest.skip(f"the add-on tests need Blender's Python module 'bpy' (pip install bpy==5.0.1): "
                 f"{exc}", allow_module_level=True)
-from addon_helpers import attr, datablock_counts, evaluated, obj  # noqa: E402
+from addon_helpers import attr, datablock_counts, evaluated, obj, to_linear  # noqa: E402
 from bpy_extras.object_utils import world_to_camera_view  # noqa: E402
 
 ROLES = ("grid", "camera", "screen", "rays", "samples")
@@ -151,7 +151,7 @@ def test_ray_geometry_equals_the_records(ext, scene):
             assert np.allclose(p0, at(ta), atol=1e-5)
             if tb is not None:
                 assert np.allclose(p1, at(tb), atol=1e-5)
-            assert np.allclose(col[:3], rec.color[:3], atol=1e-6) and col[3] == 1.0
+            assert np.allclose(col[:3], to_linear(rec.color[:3]), atol=1e-6) and col[3] == 1.0
         if not rec.hit:  # a miss is thin and reaches past the grid
             assert np.linalg.norm(secs[0][2] - o) > np.linalg.norm(o) + 1.0
 
@@ -164,7 +164,8 @@ def test_sample_geometry_equals_the_records(ext, scene):
     assert len(mesh.vertices) == len(pos) == sum(len(r) for r in frame.records)
     assert np.allclose(attr(mesh, "position"), pos, atol=1e-5)
     col = attr(mesh, "raycast_color")
-    assert np.allclose(col[:, :3], np.concatenate([r.colors[:, :3] for r in recs]), atol=1e-6)
+    assert np.allclose(col[:, :3], to_linear(np.concatenate([r.colors[:, :3] for r in recs])),
+                       atol=1e-6)
     assert np.all(col[:, 3] == 1.0)
     radius = attr(mesh, "raycast_radius")
     assert np.allclose(radius, 0.3 * scene.raycast.sample_distance)
@@ -195,7 +196,7 @@ def test_screen_shows_the_rendered_image(ext, scene):
     img = ext.rc.render(vol, tf, cam, settings)  # (H, W, 4), row 0 at the top
     mesh = obj(scene, "screen").data
     col = attr(mesh, "raycast_color")
-    assert np.allclose(col, img.reshape(-1, 4), atol=1e-4)  # fov from cam.angle here
+    assert np.allclose(col, to_linear(img.reshape(-1, 4)), atol=1e-4)  # fov from cam.angle here
     # face (r * W + c) is pixel (r, c): its centre is on pixel (r, c)'s ray
     frame = ext.live.frame(scene)
     centres = np.array([poly.center for poly in mesh.polygons])
@@ -216,7 +217,8 @@ def test_sub_rays_are_drawn_when_asked(ext, scene):
     assert len(np.unique(ray)) == 12 * 9
     # the pixel's colour is the mean of its sub-rays
     mean = np.array([r.color for r in frame.records]).reshape(12, 9, 4).mean(axis=1)
-    assert np.allclose(attr(obj(scene, "screen").data, "raycast_color"), mean, atol=1e-6)
+    assert np.allclose(attr(obj(scene, "screen").data, "raycast_color"), to_linear(mean),
+                       atol=1e-6)
     p.draw_sub_rays = False
     p.supersampling = 1
     assert len(np.unique(attr(obj(scene, "rays").data, "raycast_ray"))) == 12

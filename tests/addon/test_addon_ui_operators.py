@@ -16,7 +16,7 @@ try:
 except Exception as exc:  # not installed, or its libraries fail to load
     pytest.skip(f"the add-on tests need Blender's Python module 'bpy' (pip install bpy==5.0.1): "
                 f"{exc}", allow_module_level=True)
-from addon_helpers import attr, datablock_counts, obj  # noqa: E402
+from addon_helpers import attr, datablock_counts, obj, to_linear  # noqa: E402
 
 
 def mod(ext, name):
@@ -177,11 +177,15 @@ def test_color_ramp_follows_the_table(ext, scene):
 
     def stops():
         return [(round(e.position, 4), tuple(round(c, 4) for c in e.color)) for e in ramp.elements]
-    assert stops() == [(round(d, 4), tuple(round(c, 4) for c in col)) for d, col in rows(p)]
+
+    def linear_rows():  # the ramp holds the table's (display) colours linearised
+        return [(round(d, 4), tuple(round(c, 4) for c in to_linear(col))) for d, col in rows(p)]
+    assert stops() == linear_rows()
     bpy.ops.raycast.tf_preset(preset="Hazelnut")
     assert [s[0] for s in stops()] == [0.0, 0.353, 0.435, 1.0]
-    p.transfer_function[2].color = (0.0, 0.0, 1.0, 0.25)
-    assert stops()[2][1] == (0.0, 0.0, 1.0, 0.25)
+    assert stops() == linear_rows()
+    p.transfer_function[2].color = (0.0, 0.5, 1.0, 0.25)
+    assert stops()[2][1] == (0.0, 0.214, 1.0, 0.25)
     p.transfer_function[2].density = 0.6
     assert stops()[2][0] == 0.6
     # a step (equal keys) is shown as two stops 1e-4 apart, in the table's order
@@ -206,7 +210,7 @@ def test_editing_the_color_ramp_edits_the_table(ext, scene):
     ramp.elements[1].color = (0.0, 1.0, 0.0, 0.8)
     assert rs.needs_pull(p)
     assert rs.pull(scene) is True
-    assert rows(p)[1] == (0.4, (0.0, 1.0, 0.0, 0.8))
+    assert rows(p)[1] == (0.4, (0.0, 1.0, 0.0, 0.8))  # 0 and 1 are the same in sRGB
     assert rows(p)[0] == as_rows(ext.rc.datasets.PRESETS["Engine"])[0]
     after = ext.live.frame(scene)
     assert after is not before  # recast with the new table
@@ -224,10 +228,10 @@ def test_editing_the_color_ramp_edits_the_table(ext, scene):
     p.transfer_function[2].density, p.transfer_function[2].color = 1.0, (1, 0, 0, 1)
     p.transfer_function[1].density = 0.5
     p.transfer_function[2].density = 0.5  # rows 0, 0.5, 0.5 (a step)
-    ramp.elements[0].color = (0.2, 0.2, 0.2, 0.0)
+    ramp.elements[0].color = (0.2140411, 0.2140411, 0.2140411, 0.0)  # linear: shows 0.5
     rs.pull(scene)
     assert [r[0] for r in rows(p)] == [0.0, 0.5, 0.5]
-    assert rows(p)[0][1] == (0.2, 0.2, 0.2, 0.0)
+    assert rows(p)[0][1] == (0.5, 0.5, 0.5, 0.0)
     # after a file load the table wins over a stale ramp
     rs.forget()
     ramp.elements[0].position = 0.3
