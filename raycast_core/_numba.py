@@ -9,6 +9,13 @@ path's to 1e-5 (they differ by float rounding in the order of sums; a ray whose 
 within rounding of the cutoff may terminate one sample apart). They release the GIL, so the
 renderer's threads over chunks of rays run them in parallel. Records (``cast_ray``) always use
 the NumPy path.
+
+Accumulate without pre-integration (the common case) has its own kernel, :func:`_accumulate`:
+blocks of samples per ray whose densities and table lookups are one branch-free loop, samples
+of zero alpha passed after the lookup, jumps over empty macrocells from each block's start, and
+the opacity correction of full-length segments interpolated in a table
+(:func:`_opacity_table`) whose grid is chosen so that it is within 1e-9 of the exact value
+per sample (else, e.g. for alpha near 1, computed per sample as the NumPy path does).
 """
 
 import math
@@ -374,6 +381,231 @@ if _AVAILABLE:  # pragma: no branch
             else:
                 value_out[i] = np.float32(1.0) if found else np.float32(0.0)
 
+    # -- the fused accumulate kernel ------------------------------------------------------------
+    _BLOCK = 8
+
+    @njit(nogil=True, cache=True, fastmath={"contract"}, error_model="numpy",
+          boundscheck=False)
+    def _accumulate(flat, sx, sy, sz, nx, ny, nz, low, span, scale_low, scale_span,
+                    keys, wsc, base, delta, entry, step, n_all, length_all, offset_all,
+                    rows, k_first, k_last, sd, cutoff_tol, correction, ref,
+                    use_skip, dist, m0, m1, m2, msize, otable, C_out, O_out):
+        # accumulate without pre-integration: the samples of _march (same float32
+        # positions, densities and table values), in blocks of _BLOCK samples per ray whose
+        # positions, densities and table lookups are one branch-free (vectorised) loop,
+        # then composited front to back. Samples of zero table alpha change neither C nor T
+        # and are passed. ``otable`` (M + 1, K) holds the corrected opacity of full-length
+        # segments on a grid of M steps across each table interval (empty: compute it)
+        B = _BLOCK
+        half = np.float32(0.5)
+        zero = np.float32(0.0)
+        one = np.float32(1.0)
+        xmax = np.float32(nx - 1)
+        ymax = np.float32(ny - 1)
+        zmax = np.float32(nz - 1)
+        dx = sx if nx > 1 else 0
+        dy = sy if ny > 1 else 0
+        dz = sz if nz > 1 else 0
+        ixmax = max(nx - 2, 0)
+        iymax = max(ny - 2, 0)
+        izmax = max(nz - 2, 0)
+        dxy = dx + dy
+        dxz = dx + dz
+        dyz = dy + dz
+        dxyz = dx + dy + dz
+        K = keys.shape[0]
+        ratio = sd / ref
+        inv = np.float32(1.0 / msize)
+        M = otable.shape[0] - 1
+        Mf = np.float32(M)
+        use_table = correction and M > 0
+        dens = np.empty(B, np.float32)
+        ws = np.empty(B, np.float32)
+        los = np.empty(B, np.int64)
+        a_r = base[:, 3].copy()
+        d_r = delta[:, 3].copy()
+        for i in range(rows.shape[0]):
+            r = rows[i]
+            n = n_all[r]
+            L = length_all[r]
+            off = offset_all[r]
+            ex, ey, ez = entry[r, 0], entry[r, 1], entry[r, 2]
+            qx, qy, qz = step[r, 0], step[r, 1], step[r, 2]
+            k = k_first[i]
+            stop = k_last[i]
+            T = 1.0
+            Cr = 0.0
+            Cg = 0.0
+            Cb = 0.0
+            done = False
+            while k < stop and not done:
+                if use_skip:
+                    # jump while the block's first sample lies in an empty macrocell
+                    if k == n - 1:
+                        last_start = (n - 1) * np.float64(sd)
+                        s = np.float32(last_start + np.float64(off) * (L - last_start))
+                    else:
+                        s = (np.float32(k) + off) * sd
+                    ux = ex + s * qx
+                    uy = ey + s * qy
+                    uz = ez + s * qz
+                    cx = int(ux * inv) if ux > 0 else 0
+                    cy = int(uy * inv) if uy > 0 else 0
+                    cz = int(uz * inv) if uz > 0 else 0
+                    cx = min(cx, m0 - 1)
+                    cy = min(cy, m1 - 1)
+                    cz = min(cz, m2 - 1)
+                    if dist[(cx * m1 + cy) * m2 + cz] > 0:
+                        kn = _jump(dist, m0, m1, m2, msize, ex, ey, ez, qx, qy, qz,
+                                   s, ux, uy, uz, sd, off, k)
+                        if kn > k:
+                            k = kn
+                            continue
+                nb = min(B, stop - k)
+                # positions, trilinear densities (as sampling._Sampler.at) and the table's
+                # interval and weight (as TransferFunction.channels), branch-free
+                for j in range(nb):
+                    s = (np.float32(k + j) + off) * sd
+                    px = min(max(ex + s * qx - half, zero), xmax)
+                    py = min(max(ey + s * qy - half, zero), ymax)
+                    pz = min(max(ez + s * qz - half, zero), zmax)
+                    ix = min(int(px), ixmax)
+                    iy = min(int(py), iymax)
+                    iz = min(int(pz), izmax)
+                    fx = px - np.float32(ix)
+                    fy = py - np.float32(iy)
+                    fz = pz - np.float32(iz)
+                    b0 = ix * sx + iy * sy + iz * sz
+                    a = np.float32(flat[b0])
+                    c00 = (np.float32(flat[b0 + dx]) - a) * fx + a
+                    a = np.float32(flat[b0 + dy])
+                    c10 = (np.float32(flat[b0 + dxy]) - a) * fx + a
+                    a = np.float32(flat[b0 + dz])
+                    c01 = (np.float32(flat[b0 + dxz]) - a) * fx + a
+                    a = np.float32(flat[b0 + dyz])
+                    c11 = (np.float32(flat[b0 + dxyz]) - a) * fx + a
+                    c00 = c00 + (c10 - c00) * fy
+                    c01 = c01 + (c11 - c01) * fy
+                    dens[j] = c00 + (c01 - c00) * fz
+                if k + nb == n:
+                    # the last sample sits in the middle of the shorter last segment
+                    last_start = (n - 1) * np.float64(sd)
+                    s = np.float32(last_start + np.float64(off) * (L - last_start))
+                    px = min(max(ex + s * qx - half, zero), xmax)
+                    py = min(max(ey + s * qy - half, zero), ymax)
+                    pz = min(max(ez + s * qz - half, zero), zmax)
+                    ix = min(int(px), ixmax)
+                    iy = min(int(py), iymax)
+                    iz = min(int(pz), izmax)
+                    fx = px - np.float32(ix)
+                    fy = py - np.float32(iy)
+                    fz = pz - np.float32(iz)
+                    b0 = ix * sx + iy * sy + iz * sz
+                    a = np.float32(flat[b0])
+                    c00 = (np.float32(flat[b0 + dx]) - a) * fx + a
+                    a = np.float32(flat[b0 + dy])
+                    c10 = (np.float32(flat[b0 + dxy]) - a) * fx + a
+                    a = np.float32(flat[b0 + dz])
+                    c01 = (np.float32(flat[b0 + dxz]) - a) * fx + a
+                    a = np.float32(flat[b0 + dyz])
+                    c11 = (np.float32(flat[b0 + dxyz]) - a) * fx + a
+                    c00 = c00 + (c10 - c00) * fy
+                    c01 = c01 + (c11 - c01) * fy
+                    dens[nb - 1] = c00 + (c01 - c00) * fz
+                for j in range(nb):
+                    d = dens[j]
+                    if scale_low:
+                        d = d - low
+                    if scale_span:
+                        d = d / span
+                    d = min(max(d, zero), one)
+                    lo = 0
+                    for q in range(1, K):
+                        lo += d >= keys[q]
+                    w = (d - keys[lo]) * wsc[lo]
+                    ws[j] = min(max(w, zero), one)
+                    los[j] = lo
+                # composite front to back
+                for j in range(nb):
+                    lo = los[j]
+                    w = ws[j]
+                    alpha = d_r[lo] * w + a_r[lo]
+                    if alpha == zero:
+                        continue   # o = 0: C and T stay exactly as they are
+                    kk = k + j
+                    if correction:
+                        if alpha >= one:
+                            o = 1.0
+                        elif use_table and kk != n - 1:
+                            # linear in the table between grid steps
+                            g = w * Mf
+                            gi = min(int(g), M - 1)
+                            gf = np.float64(g - np.float32(gi))
+                            o0 = otable[gi, lo]
+                            o = o0 + (otable[gi + 1, lo] - o0) * gf
+                        else:
+                            rr = np.float32(np.float32(L - (n - 1) * np.float64(sd)) / ref) \
+                                if kk == n - 1 else ratio
+                            o = np.float64(-np.expm1(np.log1p(-alpha) * rr))
+                    else:
+                        o = np.float64(alpha)
+                    wgt = T * o
+                    Cr += wgt * (delta[lo, 0] * w + base[lo, 0])
+                    Cg += wgt * (delta[lo, 1] * w + base[lo, 1])
+                    Cb += wgt * (delta[lo, 2] * w + base[lo, 2])
+                    T = T * (1.0 - o)
+                    if 1.0 - T >= cutoff_tol:
+                        done = True
+                        break
+                k += nb
+            C_out[i, 0] = Cr
+            C_out[i, 1] = Cg
+            C_out[i, 2] = Cb
+            O_out[i] = 1.0 - T
+
+
+# per-sample bound on the error of the tabulated opacity: 1e4 samples stay within 1e-5
+_TABLE_ERROR = 1e-9
+_TABLE_STEPS = (1024, 4096, 16384, 65536)
+_tables = {}
+
+
+def _opacity_table(tf, sd, reference_distance):
+    """Corrected opacity ``1 - (1 - a) ** (sd / reference_distance)`` of full-length segments
+    on a grid of M + 1 weights across each table interval: ``(M + 1, K)`` float64, where
+    linear interpolation between grid points is within ``_TABLE_ERROR`` of the exact value
+    (alpha is linear in the weight inside an interval, so the corrected opacity is smooth
+    there: the error is at most h^2 / 8 max |g''|). Empty ``(1, 0)`` when no grid of
+    ``_TABLE_STEPS`` is fine enough (alpha near 1 with a ratio below 2): then the kernel
+    computes each opacity."""
+    key = (tuple(tf.rows), float(np.float32(sd)), float(np.float32(reference_distance)))
+    table = _tables.get(key)
+    if table is not None:
+        return table
+    r32 = np.float32(sd) / np.float32(reference_distance)
+    r = float(r32)
+    a0 = tf.colors[:, 3].astype(np.float64)
+    da = np.array(tf._delta[3], np.float64)
+    a_max = np.maximum(a0, a0 + da)
+    if np.any(a_max >= 1.0):
+        curv = np.inf
+    else:
+        curv = float(np.max(da ** 2 * r * abs(1.0 - r) * (1.0 - a_max) ** min(r - 2.0, 0.0)))
+    table = np.zeros((1, 0))
+    for M in _TABLE_STEPS:
+        if curv / (8.0 * M * M) <= _TABLE_ERROR:
+            w = (np.arange(M + 1, dtype=np.float64) / M).astype(np.float32)
+            alpha = tf._delta[3][None, :] * w[:, None] + tf._base[3][None, :]   # float32
+            alpha = np.minimum(alpha.astype(np.float64), 1.0)
+            with np.errstate(divide="ignore"):
+                table = -np.expm1(r * np.log1p(-alpha))
+            table = np.ascontiguousarray(table)
+            break
+    if len(_tables) > 16:
+        _tables.clear()
+    _tables[key] = table
+    return table
+
 
 def _run(volume, tf, rays, settings, chunk, skip, stop):
     """Composite rays ``chunk``; returns C (R, 3), O (R,), value (R,) as march does."""
@@ -416,17 +648,28 @@ def _run(volume, tf, rays, settings, chunk, skip, stop):
     strides = sampler.strides
     shape = sampler.shape
     from .compositing import _CUTOFF_TOLERANCE
-    _march(sampler.flat, strides[0], strides[1], strides[2], shape[0], shape[1], shape[2],
-           sampler.low, sampler.span, bool(sampler.low != 0.0), bool(sampler.span != 1.0),
-           tf.keys, tf._w_scale, base, delta, rays.entry, rays.step, rays.n, rays.length,
-           rays.offset, chunk.astype(np.int64), k_first.astype(np.int64),
-           k_last.astype(np.int64), method, sd,
-           float(np.float32(settings.opacity_cutoff - _CUTOFF_TOLERANCE)),
-           np.float32(settings.density_matching_value), bool(settings.opacity_correction),
-           np.float32(settings.reference_distance), skip is not None, dist,
-           mshape[0], mshape[1], mshape[2], msize, preint, ptable, psize,
-           np.float32(plength), keys64, cols64, int(substeps),
-           float(settings.reference_distance), C, O, value)
+    cutoff_tol = float(np.float32(settings.opacity_cutoff - _CUTOFF_TOLERANCE))
+    if method == 0 and not preint:
+        _accumulate(sampler.flat, strides[0], strides[1], strides[2], shape[0], shape[1],
+                    shape[2], sampler.low, sampler.span, bool(sampler.low != 0.0),
+                    bool(sampler.span != 1.0), tf.keys, tf._w_scale, base, delta, rays.entry,
+                    rays.step, rays.n, rays.length, rays.offset, chunk.astype(np.int64),
+                    k_first.astype(np.int64), k_last.astype(np.int64), sd, cutoff_tol,
+                    bool(settings.opacity_correction), np.float32(settings.reference_distance),
+                    skip is not None, dist, mshape[0], mshape[1], mshape[2], msize,
+                    _opacity_table(tf, sd, settings.reference_distance), C, O)
+    else:
+        _march(sampler.flat, strides[0], strides[1], strides[2], shape[0], shape[1], shape[2],
+               sampler.low, sampler.span, bool(sampler.low != 0.0), bool(sampler.span != 1.0),
+               tf.keys, tf._w_scale, base, delta, rays.entry, rays.step, rays.n, rays.length,
+               rays.offset, chunk.astype(np.int64), k_first.astype(np.int64),
+               k_last.astype(np.int64), method, sd,
+               cutoff_tol,
+               np.float32(settings.density_matching_value), bool(settings.opacity_correction),
+               np.float32(settings.reference_distance), skip is not None, dist,
+               mshape[0], mshape[1], mshape[2], msize, preint, ptable, psize,
+               np.float32(plength), keys64, cols64, int(substeps),
+               float(settings.reference_distance), C, O, value)
     if method in (1, 2):
         rgba = tf.premultiplied(value)
         C, O = rgba[:, :3].copy(), rgba[:, 3].copy()

@@ -146,3 +146,53 @@ def test_numba_handles_every_stored_dtype(dtype):
         np.testing.assert_allclose(rc.render(vol, CLEAR_LOW, camera(8, 8), s, engine="numba"),
                                    rc.render(vol, CLEAR_LOW, camera(8, 8), s, engine="numpy"),
                                    atol=1e-5)
+
+
+@needs_numba
+@pytest.mark.parametrize("rows", [
+    [(0.0, (0, 0, 0, 0)), (0.2, (0, 0, 0, 0)), (0.556, (1, 0, 0, 0.3)), (1.0, (0, 0, 1, 0.7))],
+    [(0.0, (0, 0, 0, 0)), (0.3, (1, 0.5, 0, 0.999)), (1.0, (0, 1, 1, 1.0))],    # alpha to 1
+    [(0.0, (0.2, 0.3, 0.4, 0.05)), (0.5, (1, 1, 1, 0.05)), (0.5, (0, 0, 1, 0.6))]],  # a step
+    ids=["bench", "opaque", "step"])
+@pytest.mark.parametrize("sd", [0.004, 0.03, 0.35])
+@pytest.mark.parametrize("skipping", [True, False])
+def test_numba_accumulate_kernel_gives_the_numpy_image(rows, sd, skipping, monkeypatch):
+    """The fused accumulate kernel (blocks of samples, tabulated opacity correction, jumps
+    from block starts) against the NumPy path, with and without empty-space skipping,
+    for short segments, long ones (ratio > 1) and an opaque table (no tabulation)."""
+    if not skipping:
+        monkeypatch.setattr(render_mod, "_occupancy", lambda *a: None)
+    tf = rc.TransferFunction(rows)
+    vol, cam = corner_blobs(), camera(20, 18)
+    for cutoff in (0.95, 1.0):
+        s = rc.Settings(sample_distance=sd, opacity_cutoff=cutoff)
+        np.testing.assert_allclose(rc.render(vol, tf, cam, s, engine="numba"),
+                                   rc.render(vol, tf, cam, s, engine="numpy"), atol=1e-5)
+
+
+@needs_numba
+@pytest.mark.parametrize("sd, ref", [(0.004, 0.1), (0.05, 0.1), (0.3, 0.1), (0.1, 0.1)])
+def test_opacity_table_is_within_its_bound(sd, ref):
+    tf = rc.TransferFunction([(0.0, (0, 0, 0, 0)), (0.2, (0, 0, 0, 0.1)),
+                              (0.6, (1, 0, 0, 0.9)), (1.0, (0, 0, 1, 0.4))])
+    table = _numba._opacity_table(tf, sd, ref)
+    assert table.shape[1] == len(tf.keys) and table.shape[0] - 1 in _numba._TABLE_STEPS
+    M = table.shape[0] - 1
+    rng = np.random.default_rng(1)
+    w = rng.random(20000).astype(np.float32)
+    for q in range(len(tf.keys)):
+        alpha = tf._delta[3][q] * w + tf._base[3][q]
+        exact = -np.expm1(float(np.float32(sd) / np.float32(ref)) * np.log1p(-alpha.astype(np.float64)))
+        g = w * np.float32(M)
+        gi = np.minimum(g.astype(np.int64), M - 1)
+        gf = (g - gi.astype(np.float32)).astype(np.float64)
+        approx = table[gi, q] + (table[gi + 1, q] - table[gi, q]) * gf
+        # within the grid's bound, plus what float32 rounding of alpha (at the point and
+        # at the grid points: a few ulps) moves it
+        r = float(np.float32(sd) / np.float32(ref))
+        a64 = alpha.astype(np.float64)
+        rounding = r * (1.0 - a64) ** (r - 1.0) * np.spacing(alpha).astype(np.float64)
+        assert np.all(np.abs(approx - exact) <= _numba._TABLE_ERROR + 3 * rounding + 1e-15)
+    # alpha reaching 1 with a ratio below 2 has no fine enough grid: computed per sample
+    opaque = rc.TransferFunction([(0.0, (0, 0, 0, 0)), (1.0, (1, 1, 1, 1))])
+    assert _numba._opacity_table(opaque, 0.004, 0.1).size == 0
