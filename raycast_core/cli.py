@@ -237,11 +237,11 @@ def cmd_info(args):
     for label, counts in (("full histogram", h.full), (f"cropped below {h.ignore_below:g}",
                                                         h.cropped)):
         print(label + ":")
-        top = max(int(counts.max()), 1)
-        for i in range(0, args.bins, max(args.bins // 16, 1)):
-            c = int(counts[i:i + max(args.bins // 16, 1)].sum())
-            bar = "#" * int(round(40 * c / max(top * max(args.bins // 16, 1), 1) ** 1))
-            print(f"  {h.edges[i]:.3f}  {c:>10d}  {bar}")
+        step = max(args.bins // 16, 1)
+        groups = [int(counts[i:i + step].sum()) for i in range(0, args.bins, step)]
+        top = max(max(groups), 1)
+        for i, c in zip(range(0, args.bins, step), groups):
+            print(f"  {h.edges[i]:.3f}  {c:>10d}  {'#' * int(round(40 * c / top))}")
     tf = TransferFunction.suggest(vol)
     print()
     print("suggested transfer function:")
