@@ -11,11 +11,12 @@ renderer's threads over chunks of rays run them in parallel. Records (``cast_ray
 the NumPy path.
 
 Accumulate without pre-integration (the common case) has its own kernel, :func:`_accumulate`:
-blocks of samples per ray whose densities and table lookups are one branch-free loop, samples
-of zero alpha passed after the lookup, jumps over empty macrocells from each block's start, and
-the opacity correction of full-length segments interpolated in a table
-(:func:`_opacity_table`) whose grid is chosen so that it is within 1e-9 of the exact value
-per sample (else, e.g. for alpha near 1, computed per sample as the NumPy path does).
+blocks of samples per ray taken in short dependency-free loops (positions, densities, table
+lookups) before one compositing loop, samples of zero alpha composited as o = 0 (no change),
+jumps over empty macrocells from each block's start, each ray's span inside the occupied box
+found in the kernel, and the opacity correction of full-length segments interpolated in a
+table (:func:`_opacity_table`) whose grid is chosen so that it is within 1e-9 of the exact
+value per sample (else, e.g. for alpha near 1, computed per sample as the NumPy path does).
 """
 
 import math
@@ -382,20 +383,61 @@ if _AVAILABLE:  # pragma: no branch
                 value_out[i] = np.float32(1.0) if found else np.float32(0.0)
 
     # -- the fused accumulate kernel ------------------------------------------------------------
-    _BLOCK = 8
+    _BLOCK = 16
+    @njit(**_inline)
+    def _box_span(ex, ey, ez, qx, qy, qz, lo, hi, sd, n):
+        # = render._occupied_span for one ray: the sample indices [k, stop) inside the box
+        # (lo, hi) around all occupied macrocells, by sampling.intersect_box's slab test
+        t_lo = -np.inf
+        t_hi = np.inf
+        es = (np.float64(ex), np.float64(ey), np.float64(ez))
+        qs = (np.float64(qx), np.float64(qy), np.float64(qz))
+        for a in range(3):
+            o = es[a]
+            d = qs[a]
+            if d == 0.0:
+                if o >= lo[a] and o <= hi[a]:
+                    tmin = -np.inf
+                    tmax = np.inf
+                else:
+                    tmin = np.inf
+                    tmax = -np.inf
+            else:
+                t1 = (lo[a] - o) / d
+                t2 = (hi[a] - o) / d
+                tmin = min(t1, t2)
+                tmax = max(t1, t2)
+            t_lo = max(t_lo, tmin)
+            t_hi = min(t_hi, tmax)
+        t_in = max(t_lo, 0.0)
+        if not t_hi > t_in:
+            return n, 0
+        d64 = np.float64(sd)
+        k = max(np.int64(math.floor(t_in / d64) - 1), 0)
+        stop = min(n, np.int64(math.ceil(t_hi / d64) + 1))
+        return k, stop
 
     @njit(nogil=True, cache=True, fastmath={"contract"}, error_model="numpy",
           boundscheck=False)
     def _accumulate(flat, sx, sy, sz, nx, ny, nz, low, span, scale_low, scale_span,
                     keys, wsc, base, delta, entry, step, n_all, length_all, offset_all,
                     rows, k_first, k_last, sd, cutoff_tol, correction, ref,
-                    use_skip, dist, m0, m1, m2, msize, otable, C_out, O_out):
+                    use_skip, dist, m0, m1, m2, msize, otable, use_box, box_lo, box_hi,
+                    C_out, O_out):
         # accumulate without pre-integration: the samples of _march (same float32
-        # positions, densities and table values), in blocks of _BLOCK samples per ray whose
-        # positions, densities and table lookups are one branch-free (vectorised) loop,
-        # then composited front to back. Samples of zero table alpha change neither C nor T
-        # and are passed. ``otable`` (M + 1, K) holds the corrected opacity of full-length
-        # segments on a grid of M steps across each table interval (empty: compute it)
+        # positions, densities and table values) in blocks of _BLOCK samples per ray, each
+        # a few short loops without carried dependencies (positions, cell offsets and
+        # fractions: vectorised; the 8 corners and trilinear densities; table intervals;
+        # weights, opacities and colours), then one compositing loop, so the samples of a
+        # block overlap in the core instead of waiting on one long chain per sample. Corner
+        # reuse between samples of one cell was measured slower (its branch mispredicts).
+        # Samples of zero table alpha get o = 0, which leaves C and T exactly as they are.
+        # Jumps over empty macrocells are tried at each block's start; with ``use_box``
+        # each ray's span inside the occupied box (box_lo, box_hi) is found here (as
+        # render._occupied_span), else it is [k_first, k_last). ``otable`` (M + 1, K)
+        # holds the corrected opacity of full-length segments on a grid of M steps across
+        # each table interval (empty: compute it). Element offsets are unsigned (the
+        # strides are non-negative, see _run): no wraparound code.
         B = _BLOCK
         half = np.float32(0.5)
         zero = np.float32(0.0)
@@ -403,9 +445,14 @@ if _AVAILABLE:  # pragma: no branch
         xmax = np.float32(nx - 1)
         ymax = np.float32(ny - 1)
         zmax = np.float32(nz - 1)
-        dx = sx if nx > 1 else 0
-        dy = sy if ny > 1 else 0
-        dz = sz if nz > 1 else 0
+        # unsigned element offsets: the strides are non-negative (see _run), and unsigned
+        # indices need no wraparound
+        usx = np.uint64(sx)
+        usy = np.uint64(sy)
+        usz = np.uint64(sz)
+        dx = np.uint64(sx if nx > 1 else 0)
+        dy = np.uint64(sy if ny > 1 else 0)
+        dz = np.uint64(sz if nz > 1 else 0)
         ixmax = max(nx - 2, 0)
         iymax = max(ny - 2, 0)
         izmax = max(nz - 2, 0)
@@ -419,11 +466,37 @@ if _AVAILABLE:  # pragma: no branch
         M = otable.shape[0] - 1
         Mf = np.float32(M)
         use_table = correction and M > 0
+        # per table interval, one row: key, weight scale, then base and delta of a, r, g, b
+        P = 10
+        par = np.empty(K * P, np.float32)
+        for q in range(K):
+            par[q * P + 0] = keys[q]
+            par[q * P + 1] = wsc[q]
+            par[q * P + 2] = base[q, 3]
+            par[q * P + 3] = delta[q, 3]
+            for c in range(3):
+                par[q * P + 4 + 2 * c] = base[q, c]
+                par[q * P + 5 + 2 * c] = delta[q, c]
+        # the opacity table by interval: ot[lo * (M + 1) + grid step]
+        M1 = M + 1
+        ot = np.empty(max(M1 * otable.shape[1], 1), np.float64)
+        if M > 0:
+            for q in range(otable.shape[1]):
+                for g_ in range(M1):
+                    ot[q * M1 + g_] = otable[g_, q]
+        uP = np.uint64(P)
         dens = np.empty(B, np.float32)
-        ws = np.empty(B, np.float32)
+        fxs = np.empty(B, np.float32)
+        fys = np.empty(B, np.float32)
+        fzs = np.empty(B, np.float32)
+        bs = np.empty(B, np.uint64)
         los = np.empty(B, np.int64)
-        a_r = base[:, 3].copy()
-        d_r = delta[:, 3].copy()
+        ops = np.empty(B, np.float64)
+        cr = np.empty(B, np.float32)
+        cg = np.empty(B, np.float32)
+        cb = np.empty(B, np.float32)
+        uM1 = np.uint64(M1)
+        uM = np.uint64(max(M - 1, 0))
         for i in range(rows.shape[0]):
             r = rows[i]
             n = n_all[r]
@@ -431,12 +504,17 @@ if _AVAILABLE:  # pragma: no branch
             off = offset_all[r]
             ex, ey, ez = entry[r, 0], entry[r, 1], entry[r, 2]
             qx, qy, qz = step[r, 0], step[r, 1], step[r, 2]
-            k = k_first[i]
-            stop = k_last[i]
+            if use_box:
+                k, stop = _box_span(ex, ey, ez, qx, qy, qz, box_lo, box_hi, sd, n)
+            else:
+                k = k_first[i]
+                stop = k_last[i]
             T = 1.0
             Cr = 0.0
             Cg = 0.0
             Cb = 0.0
+            last_start = (n - 1) * np.float64(sd)
+            s_last = np.float32(last_start + np.float64(off) * (L - last_start))
             done = False
             while k < stop and not done:
                 if use_skip:
@@ -462,97 +540,88 @@ if _AVAILABLE:  # pragma: no branch
                             k = kn
                             continue
                 nb = min(B, stop - k)
-                # positions, trilinear densities (as sampling._Sampler.at) and the table's
-                # interval and weight (as TransferFunction.channels), branch-free
+                # 1. positions and trilinear densities (as sampling._Sampler.at): no branch,
+                # no carried dependency, so the samples of a block overlap in the core
                 for j in range(nb):
-                    s = (np.float32(k + j) + off) * sd
+                    kk = k + j
+                    s = (np.float32(kk) + off) * sd
+                    s = s_last if kk == n - 1 else s
                     px = min(max(ex + s * qx - half, zero), xmax)
                     py = min(max(ey + s * qy - half, zero), ymax)
                     pz = min(max(ez + s * qz - half, zero), zmax)
-                    ix = min(int(px), ixmax)
-                    iy = min(int(py), iymax)
-                    iz = min(int(pz), izmax)
-                    fx = px - np.float32(ix)
-                    fy = py - np.float32(iy)
-                    fz = pz - np.float32(iz)
-                    b0 = ix * sx + iy * sy + iz * sz
-                    a = np.float32(flat[b0])
-                    c00 = (np.float32(flat[b0 + dx]) - a) * fx + a
-                    a = np.float32(flat[b0 + dy])
-                    c10 = (np.float32(flat[b0 + dxy]) - a) * fx + a
-                    a = np.float32(flat[b0 + dz])
-                    c01 = (np.float32(flat[b0 + dxz]) - a) * fx + a
-                    a = np.float32(flat[b0 + dyz])
-                    c11 = (np.float32(flat[b0 + dxyz]) - a) * fx + a
+                    ix = min(np.int64(px), ixmax)
+                    iy = min(np.int64(py), iymax)
+                    iz = min(np.int64(pz), izmax)
+                    fxs[j] = px - np.float32(ix)
+                    fys[j] = py - np.float32(iy)
+                    fzs[j] = pz - np.float32(iz)
+                    bs[j] = np.uint64(ix * sx + iy * sy + iz * sz)
+                for j in range(nb):
+                    b0 = bs[j]
+                    fx = fxs[j]
+                    fy = fys[j]
+                    fz = fzs[j]
+                    v000 = np.float32(flat[b0])
+                    v100 = np.float32(flat[b0 + dx])
+                    v010 = np.float32(flat[b0 + dy])
+                    v110 = np.float32(flat[b0 + dxy])
+                    v001 = np.float32(flat[b0 + dz])
+                    v101 = np.float32(flat[b0 + dxz])
+                    v011 = np.float32(flat[b0 + dyz])
+                    v111 = np.float32(flat[b0 + dxyz])
+                    c00 = (v100 - v000) * fx + v000
+                    c10 = (v110 - v010) * fx + v010
+                    c01 = (v101 - v001) * fx + v001
+                    c11 = (v111 - v011) * fx + v011
                     c00 = c00 + (c10 - c00) * fy
                     c01 = c01 + (c11 - c01) * fy
-                    dens[j] = c00 + (c01 - c00) * fz
-                if k + nb == n:
-                    # the last sample sits in the middle of the shorter last segment
-                    last_start = (n - 1) * np.float64(sd)
-                    s = np.float32(last_start + np.float64(off) * (L - last_start))
-                    px = min(max(ex + s * qx - half, zero), xmax)
-                    py = min(max(ey + s * qy - half, zero), ymax)
-                    pz = min(max(ez + s * qz - half, zero), zmax)
-                    ix = min(int(px), ixmax)
-                    iy = min(int(py), iymax)
-                    iz = min(int(pz), izmax)
-                    fx = px - np.float32(ix)
-                    fy = py - np.float32(iy)
-                    fz = pz - np.float32(iz)
-                    b0 = ix * sx + iy * sy + iz * sz
-                    a = np.float32(flat[b0])
-                    c00 = (np.float32(flat[b0 + dx]) - a) * fx + a
-                    a = np.float32(flat[b0 + dy])
-                    c10 = (np.float32(flat[b0 + dxy]) - a) * fx + a
-                    a = np.float32(flat[b0 + dz])
-                    c01 = (np.float32(flat[b0 + dxz]) - a) * fx + a
-                    a = np.float32(flat[b0 + dyz])
-                    c11 = (np.float32(flat[b0 + dxyz]) - a) * fx + a
-                    c00 = c00 + (c10 - c00) * fy
-                    c01 = c01 + (c11 - c01) * fy
-                    dens[nb - 1] = c00 + (c01 - c00) * fz
+                    d = c00 + (c01 - c00) * fz
+                    # always scaled: x - 0 and x / 1 are exact, and no branch in the loop
+                    d = (d - low) / span
+                    dens[j] = min(max(d, zero), one)
+                    los[j] = 0
+                # 2. the table interval of each density, as TransferFunction.channels
+                for q in range(1, K):
+                    kq = keys[q]
+                    for j in range(nb):
+                        los[j] += dens[j] >= kq
+                # 3. weight, opacity (corrected) and colour of each sample
                 for j in range(nb):
                     d = dens[j]
-                    if scale_low:
-                        d = d - low
-                    if scale_span:
-                        d = d / span
-                    d = min(max(d, zero), one)
-                    lo = 0
-                    for q in range(1, K):
-                        lo += d >= keys[q]
-                    w = (d - keys[lo]) * wsc[lo]
-                    ws[j] = min(max(w, zero), one)
-                    los[j] = lo
-                # composite front to back
-                for j in range(nb):
-                    lo = los[j]
-                    w = ws[j]
-                    alpha = d_r[lo] * w + a_r[lo]
-                    if alpha == zero:
-                        continue   # o = 0: C and T stay exactly as they are
+                    pl = np.uint64(los[j]) * uP
+                    w = (d - par[pl]) * par[pl + np.uint64(1)]
+                    w = min(max(w, zero), one)
+                    alpha = par[pl + np.uint64(3)] * w + par[pl + np.uint64(2)]
                     kk = k + j
                     if correction:
-                        if alpha >= one:
-                            o = 1.0
-                        elif use_table and kk != n - 1:
+                        if use_table and alpha < one and kk != n - 1:
                             # linear in the table between grid steps
                             g = w * Mf
-                            gi = min(int(g), M - 1)
+                            gi = min(np.uint64(g), uM)
                             gf = np.float64(g - np.float32(gi))
-                            o0 = otable[gi, lo]
-                            o = o0 + (otable[gi + 1, lo] - o0) * gf
+                            t0 = np.uint64(los[j]) * uM1 + gi
+                            o0 = ot[t0]
+                            o = o0 + (ot[t0 + np.uint64(1)] - o0) * gf
+                        elif alpha >= one:
+                            o = 1.0
                         else:
                             rr = np.float32(np.float32(L - (n - 1) * np.float64(sd)) / ref) \
                                 if kk == n - 1 else ratio
                             o = np.float64(-np.expm1(np.log1p(-alpha) * rr))
                     else:
                         o = np.float64(alpha)
+                    # o = 0 (zero alpha) leaves C and T exactly as they are
+                    ops[j] = o if alpha != zero else 0.0
+                    cr[j] = par[pl + np.uint64(5)] * w + par[pl + np.uint64(4)]
+                    cg[j] = par[pl + np.uint64(7)] * w + par[pl + np.uint64(6)]
+                    cb[j] = par[pl + np.uint64(9)] * w + par[pl + np.uint64(8)]
+                # 4. composite front to back
+                for j in range(nb):
+                    o = ops[j]
                     wgt = T * o
-                    Cr += wgt * (delta[lo, 0] * w + base[lo, 0])
-                    Cg += wgt * (delta[lo, 1] * w + base[lo, 1])
-                    Cb += wgt * (delta[lo, 2] * w + base[lo, 2])
+                    Cr += wgt * cr[j]
+                    Cg += wgt * cg[j]
+                    Cb += wgt * cb[j]
                     T = T * (1.0 - o)
                     if 1.0 - T >= cutoff_tol:
                         done = True
@@ -625,8 +694,17 @@ def _run(volume, tf, rays, settings, chunk, skip, stop):
     k_first = np.zeros(R, np.int64)
     k_last = n.astype(np.int64).copy()
     method = METHOD_IDS[settings.method]
-    if skip is not None:
+    fused = method == 0 and not settings.preintegrating and min(sampler.strides) >= 0
+    # the fused kernel finds each ray's span inside the occupied box itself
+    use_box = fused and skip is not None and skip.box is not None
+    if use_box:
+        box_lo = np.asarray(skip.box[0], np.float64) - 1e-3
+        box_hi = np.asarray(skip.box[1], np.float64) + 1e-3
+    else:
+        box_lo = box_hi = np.zeros(3)
+    if skip is not None and not use_box:
         k_first, k_last = _occupied_span(skip, rays, chunk, sd, k_last)
+    if skip is not None:
         dist = skip.flat_distance.astype(np.int64)
         mshape = skip.cells.shape
         msize = int(skip.size)
@@ -649,7 +727,7 @@ def _run(volume, tf, rays, settings, chunk, skip, stop):
     shape = sampler.shape
     from .compositing import _CUTOFF_TOLERANCE
     cutoff_tol = float(np.float32(settings.opacity_cutoff - _CUTOFF_TOLERANCE))
-    if method == 0 and not preint:
+    if fused:
         _accumulate(sampler.flat, strides[0], strides[1], strides[2], shape[0], shape[1],
                     shape[2], sampler.low, sampler.span, bool(sampler.low != 0.0),
                     bool(sampler.span != 1.0), tf.keys, tf._w_scale, base, delta, rays.entry,
@@ -657,7 +735,8 @@ def _run(volume, tf, rays, settings, chunk, skip, stop):
                     k_first.astype(np.int64), k_last.astype(np.int64), sd, cutoff_tol,
                     bool(settings.opacity_correction), np.float32(settings.reference_distance),
                     skip is not None, dist, mshape[0], mshape[1], mshape[2], msize,
-                    _opacity_table(tf, sd, settings.reference_distance), C, O)
+                    _opacity_table(tf, sd, settings.reference_distance), use_box, box_lo,
+                    box_hi, C, O)
     else:
         _march(sampler.flat, strides[0], strides[1], strides[2], shape[0], shape[1], shape[2],
                sampler.low, sampler.span, bool(sampler.low != 0.0), bool(sampler.span != 1.0),

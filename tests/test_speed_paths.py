@@ -196,3 +196,38 @@ def test_opacity_table_is_within_its_bound(sd, ref):
     # alpha reaching 1 with a ratio below 2 has no fine enough grid: computed per sample
     opaque = rc.TransferFunction([(0.0, (0, 0, 0, 0)), (1.0, (1, 1, 1, 1))])
     assert _numba._opacity_table(opaque, 0.004, 0.1).size == 0
+
+
+@needs_numba
+@pytest.mark.parametrize("sd", [0.004, 0.017, 0.3])
+def test_numba_box_span_is_the_occupied_span(sd):
+    """The fused kernel finds each ray's span inside the occupied box itself: the same
+    sample indices as render._occupied_span (which the NumPy path and _march use)."""
+    vol = corner_blobs()
+    s = rc.Settings(sample_distance=sd)
+    skip = render_mod._occupancy(vol, CLEAR_LOW, s)
+    assert skip is not None and skip.box is not None
+    o, d = camera(23, 19).pixel_rays(1)
+    rays = render_mod._Rays(vol, o.reshape(-1, 3), d.reshape(-1, 3), s)
+    rows = np.flatnonzero(rays.hit)
+    sd32 = np.float32(sd)
+    n = rays.n[rows].astype(np.int64)
+    k_first, k_last = render_mod._occupied_span(skip, rays, rows, sd32, n.copy())
+    lo = np.asarray(skip.box[0], np.float64) - 1e-3
+    hi = np.asarray(skip.box[1], np.float64) + 1e-3
+    for i, r in enumerate(rows):
+        e, q = rays.entry[r], rays.step[r]
+        k, stop = _numba._box_span(e[0], e[1], e[2], q[0], q[1], q[2], lo, hi, sd32, n[i])
+        # an empty span may be written either way; otherwise the same indices
+        if k_first[i] < k_last[i] or k < stop:
+            assert (k, stop) == (k_first[i], k_last[i])
+
+
+@needs_numba
+def test_numba_accumulate_with_nothing_occupied():
+    """A clear table: no occupied macrocell (no box), so every ray keeps the background."""
+    tf = rc.TransferFunction([(0.0, (1, 0, 0, 0)), (1.0, (0, 1, 0, 0))])
+    vol, cam = corner_blobs(), camera(12, 10)
+    s = rc.Settings(sample_distance=0.02, background=(0.1, 0.2, 0.3))
+    np.testing.assert_allclose(rc.render(vol, tf, cam, s, engine="numba"),
+                               rc.render(vol, tf, cam, s, engine="numpy"), atol=1e-6)
