@@ -731,8 +731,20 @@ def step_tutorial(spec):
         yield 0.3
         seen.append(getattr(owner, ident))
         if i in (0, 4) and tut:
-            screenshot("tutorial_step_%02d" % seen[-1], "tutorial step %d" % seen[-1],
-                       crop=view3d()[3], trim=True)
+            # the tutorial panel alone (it is last in the tab, below the fold otherwise)
+            panels = addon_panels()
+            names = set(getattr(p, "bl_idname", p.__name__) for p in tut)
+            others = [p for p in panels if p not in tut
+                      and getattr(p, "bl_parent_id", "") not in names]
+            _set_registered(others, False)
+            yield 0.4
+            try:
+                screenshot("tutorial_step_%02d" % seen[-1], "tutorial step %d" % seen[-1],
+                           crop=view3d()[3], trim=True)
+            finally:
+                _set_registered(panels, False)
+                _set_registered(panels, True)
+            yield 0.3
         if seen[-1] == seen[-2]:    # the last step
             break
         if ret != {"FINISHED"}:
