@@ -75,9 +75,12 @@ class Camera:
 
     def _directions(self, x, y):
         # x, y: image-plane coordinates at distance 1, any matching shapes
-        local = np.stack([x, y, -np.ones_like(x)], axis=-1)
-        d = local @ self.rotation.T
-        return d / np.linalg.norm(d, axis=-1, keepdims=True)
+        x = np.asarray(x, dtype=np.float64)[..., None]
+        y = np.asarray(y, dtype=np.float64)[..., None]
+        r = self.rotation
+        d = x * r[:, 0] + y * r[:, 1] - r[:, 2]  # (x, y, -1) in the camera's frame
+        d /= np.sqrt(np.einsum("...i,...i->...", d, d))[..., None]
+        return d
 
     def pixel_plane(self, row, col):
         """Image-plane coordinates (x, y) at distance 1 of a point in pixel units.

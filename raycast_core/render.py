@@ -35,7 +35,7 @@ class _Rays:
         d = np.asarray(directions, dtype=np.float64).reshape(-1, 3)
         if not (np.all(np.isfinite(o)) and np.all(np.isfinite(d))):
             raise ValueError("ray origins and directions must be finite")
-        norm = np.linalg.norm(d, axis=1, keepdims=True)
+        norm = np.sqrt(np.einsum("ij,ij->i", d, d))[:, None]
         if np.any(norm == 0):
             raise ValueError("ray directions must be non-zero")
         self.origins = o

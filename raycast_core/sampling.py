@@ -40,20 +40,24 @@ def intersect_box(origins, directions, lo, hi):
     lo = np.asarray(lo, dtype=np.float64)
     hi = np.asarray(hi, dtype=np.float64)
     parallel = d == 0.0
-    safe = np.where(parallel, 1.0, d)
-    t1 = (lo - o) / safe
-    t2 = (hi - o) / safe
+    any_parallel = bool(parallel.any())
+    safe = np.where(parallel, 1.0, d) if any_parallel else d
+    t1 = lo - o
+    t1 /= safe
+    t2 = hi - o
+    t2 /= safe
     tmin = np.minimum(t1, t2)
-    tmax = np.maximum(t1, t2)
-    # parallel to a slab: inside it (boundary included) means no constraint, else a miss
-    inside = (o >= lo) & (o <= hi)
-    tmin = np.where(parallel, np.where(inside, -np.inf, np.inf), tmin)
-    tmax = np.where(parallel, np.where(inside, np.inf, -np.inf), tmax)
+    tmax = np.maximum(t1, t2, out=t2)
+    if any_parallel:
+        # parallel to a slab: inside it (boundary included) means no constraint, else a miss
+        inside = (o >= lo) & (o <= hi)
+        tmin = np.where(parallel, np.where(inside, -np.inf, np.inf), tmin)
+        tmax = np.where(parallel, np.where(inside, np.inf, -np.inf), tmax)
     t_in = np.maximum(tmin.max(axis=1), 0.0)
     t_out = tmax.min(axis=1)
     hit = t_out > t_in
-    t_in = np.where(hit, t_in, 0.0)
-    t_out = np.where(hit, t_out, 0.0)
+    t_in[~hit] = 0.0
+    t_out[~hit] = 0.0
     return t_in, t_out, hit
 
 
