@@ -50,7 +50,7 @@ in_chroot() { chroot "$T" env -i HOME=/root PATH=/usr/local/sbin:/usr/local/bin:
 # ---------------------------------------------------------------- 1. the chroot (once)
 if [ ! -x "$T/usr/bin/blender" ] || [ ! -x "$T/usr/bin/Xvfb" ]; then
   say "building the Debian 13 chroot with Blender 4.3 at $T (once; ~2.5 min, 1.4 GB)"
-  SETUP_SHOTS=$(mktemp -d /tmp/vrc_setup_shots.XXXXXX)
+  SETUP_SHOTS=$(mktemp -d)  # a fresh folder for the shared set-up script's shots
   cp "$SHARED/shot.py" "$SETUP_SHOTS/"
   t0=$(date +%s)
   if ! SHOTS_DIR=$SETUP_SHOTS TRIXIE_ROOT=$T bash "$SHARED/setup_trixie_blender.sh" \
