@@ -208,9 +208,15 @@ def _finish_with_anchor(t, mesh, anchor, gi, go):
     """Realize ``mesh`` together with ``anchor`` (for the active colour name), drop the anchor."""
     kept = t.store(mesh, "raycast_keep", True, "BOOLEAN")
     inst = t.node("GeometryNodeGeometryToInstance", {"Geometry": kept})
+    _realize_kept(t, anchor, inst.outputs[0], gi, go)
+
+
+def _realize_kept(t, anchor, instances, gi, go):
+    """Realize ``instances`` (marked ``raycast_keep``) with ``anchor``, keep only the marked
+    points, and set the material: the anchor lends its active colour name."""
     join = t.node("GeometryNodeJoinGeometry")
     t.link(anchor, join.inputs[0])
-    t.link(inst.outputs[0], join.inputs[0])
+    t.link(instances, join.inputs[0])
     real = t.node("GeometryNodeRealizeInstances", {0: join.outputs[0]})
     drop = t.boolean("NOT", t.attribute("raycast_keep", "BOOLEAN"))
     clean = t.node("GeometryNodeDeleteGeometry", {"Geometry": real.outputs[0], "Selection": drop},
@@ -249,18 +255,7 @@ def ensure_samples_group():
     inst = t.node("GeometryNodeInstanceOnPoints", {"Points": colored, "Instance": sphere,
                                                    "Scale": scale})
     # the input points carry the active colour name through Realize Instances
-    join = t.node("GeometryNodeJoinGeometry")
-    t.link(colored, join.inputs[0])
-    t.link(inst.outputs[0], join.inputs[0])
-    real = t.node("GeometryNodeRealizeInstances", {0: join.outputs[0]})
-    drop = t.boolean("NOT", t.attribute("raycast_keep", "BOOLEAN"))
-    clean = t.node("GeometryNodeDeleteGeometry", {"Geometry": real.outputs[0], "Selection": drop},
-                   domain="POINT")
-    rm = t.node("GeometryNodeRemoveAttribute", {"Geometry": clean.outputs[0],
-                                                "Name": "raycast_keep"})
-    mat = t.node("GeometryNodeSetMaterial", {"Geometry": rm.outputs[0],
-                                             "Material": gi.outputs["Material"]})
-    t.link(mat.outputs[0], go.inputs[0])
+    _realize_kept(t, colored, inst.outputs[0], gi, go)
     return group
 
 
