@@ -8,7 +8,9 @@ compositing carries and the same empty-space skipping rule, so their images equa
 path's to 1e-5 (they differ by float rounding in the order of sums; a ray whose opacity lands
 within rounding of the cutoff may terminate one sample apart). They release the GIL, so the
 renderer's threads over chunks of rays run them in parallel. Records (``cast_ray``) always use
-the NumPy path.
+the NumPy path. :func:`camera_rays` makes a chunk's camera rays in the worker thread (bit for
+bit those of ``Camera.pixel_rays`` and ``render._Rays``), so no single-threaded set-up runs
+before the kernels.
 
 Accumulate without pre-integration (the common case) has its own kernel, :func:`_accumulate`:
 blocks of samples per ray taken in short dependency-free loops (positions, densities, table
@@ -631,6 +633,93 @@ if _AVAILABLE:  # pragma: no branch
             C_out[i, 1] = Cg
             C_out[i, 2] = Cb
             O_out[i] = 1.0 - T
+
+
+    @njit(**_opts)
+    def _camera_rays(start, stop, W, H, S, sub, hw, hh, rot, pos, m, shape, sd, merge_tol,
+                     origins, directions, t_in, t_out, hit, length, n, entry, step):
+        # = Camera.pixel_rays, then render._Rays for rays [start, stop), in the same float64
+        # operations in the same order (sampling._affine, intersect_box, sample_count), so
+        # the rays are bit for bit those of the NumPy path
+        o = np.empty(3)
+        d = np.empty(3)
+        oi = np.empty(3)
+        di = np.empty(3)
+        for p in range(start, stop):
+            pix = p // S
+            k = p - pix * S
+            row = pix // W
+            col = pix - row * W
+            rf = np.float64(row) + sub[k, 0]
+            cf = np.float64(col) + sub[k, 1]
+            x = (cf / W * 2.0 - 1.0) * hw
+            y = (1.0 - rf / H * 2.0) * hh
+            for a in range(3):
+                d[a] = x * rot[a, 0] + y * rot[a, 1] - rot[a, 2]
+            norm = math.sqrt(d[0] * d[0] + d[1] * d[1] + d[2] * d[2])
+            for a in range(3):
+                d[a] = d[a] / norm
+            norm = math.sqrt(d[0] * d[0] + d[1] * d[1] + d[2] * d[2])
+            for a in range(3):
+                d[a] = d[a] / norm
+                o[a] = pos[a]
+                origins[p, a] = o[a]
+                directions[p, a] = d[a]
+            for a in range(3):
+                oi[a] = o[0] * m[a, 0] + o[1] * m[a, 1] + o[2] * m[a, 2] + m[a, 3]
+                di[a] = d[0] * m[a, 0] + d[1] * m[a, 1] + d[2] * m[a, 2]
+            lo_t = -np.inf
+            hi_t = np.inf
+            for a in range(3):
+                if di[a] == 0.0:
+                    if oi[a] >= 0.0 and oi[a] <= shape[a]:
+                        tmin = -np.inf
+                        tmax = np.inf
+                    else:
+                        tmin = np.inf
+                        tmax = -np.inf
+                else:
+                    t1 = (0.0 - oi[a]) / di[a]
+                    t2 = (shape[a] - oi[a]) / di[a]
+                    tmin = min(t1, t2)
+                    tmax = max(t1, t2)
+                lo_t = max(lo_t, tmin)
+                hi_t = min(hi_t, tmax)
+            ti = max(lo_t, 0.0)
+            to = hi_t
+            h = to > ti
+            if not h:
+                ti = 0.0
+                to = 0.0
+            t_in[p] = ti
+            t_out[p] = to
+            hit[p] = h
+            L = to - ti
+            length[p] = L
+            if L > 0:
+                n[p] = max(np.int64(math.ceil(L / sd - merge_tol)), 1)
+            else:
+                n[p] = 0
+            for a in range(3):
+                entry[p, a] = np.float32(oi[a] + ti * di[a])
+                step[p, a] = np.float32(di[a])
+
+
+def camera_rays(camera, supersampling, volume, settings, rays, start, stop):
+    """Fill rays ``[start, stop)`` of ``rays`` (a ``render._Rays.allocate``; pixel-major, s*s
+    sub-rays each) exactly as ``render._Rays(volume, *camera.pixel_rays(s), settings)``."""
+    from .render import _offsets
+    from .sampling import _MERGE_TOLERANCE
+    hw = camera.screen_half_width
+    _camera_rays(int(start), int(stop), camera.width, camera.height,
+                 int(supersampling) ** 2, camera.subpixel_offsets(supersampling), hw,
+                 hw * camera.height / camera.width, camera.rotation, camera.position,
+                 volume.world_to_index(), np.asarray(volume.shape, np.float64),
+                 float(settings.sample_distance), _MERGE_TOLERANCE, rays.origins,
+                 rays.directions, rays.t_in, rays.t_out, rays.hit, rays.length, rays.n,
+                 rays.entry, rays.step)
+    part = slice(start, stop)
+    rays.offset[part] = _offsets(rays.origins[part], rays.directions[part], settings)
 
 
 # per-sample bound on the error of the tabulated opacity: 1e4 samples stay within 1e-5

@@ -75,12 +75,14 @@ class Camera:
 
     def _directions(self, x, y):
         # x, y: image-plane coordinates at distance 1, any matching shapes
-        x = np.asarray(x, dtype=np.float64)[..., None]
-        y = np.asarray(y, dtype=np.float64)[..., None]
+        # (x, y, -1) in the camera's frame, in a fixed order of operations (no BLAS or
+        # einsum) that the compiled kernels repeat bit for bit (_numba._camera_rays)
+        x = np.asarray(x, dtype=np.float64)
+        y = np.asarray(y, dtype=np.float64)
         r = self.rotation
-        d = x * r[:, 0] + y * r[:, 1] - r[:, 2]  # (x, y, -1) in the camera's frame
-        d /= np.sqrt(np.einsum("...i,...i->...", d, d))[..., None]
-        return d
+        c = [x * r[a, 0] + y * r[a, 1] - r[a, 2] for a in range(3)]
+        norm = np.sqrt(c[0] * c[0] + c[1] * c[1] + c[2] * c[2])
+        return np.stack([v / norm for v in c], axis=-1)
 
     def pixel_plane(self, row, col):
         """Image-plane coordinates (x, y) at distance 1 of a point in pixel units.

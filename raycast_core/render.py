@@ -35,7 +35,9 @@ class _Rays:
         d = np.asarray(directions, dtype=np.float64).reshape(-1, 3)
         if not (np.all(np.isfinite(o)) and np.all(np.isfinite(d))):
             raise ValueError("ray origins and directions must be finite")
-        norm = np.sqrt(np.einsum("ij,ij->i", d, d))[:, None]
+        # summed left to right, as the compiled set-up (_numba.camera_rays) does
+        x, y, z = d[:, 0], d[:, 1], d[:, 2]
+        norm = np.sqrt(x * x + y * y + z * z)[:, None]
         if np.any(norm == 0):
             raise ValueError("ray directions must be non-zero")
         self.origins = o
@@ -48,12 +50,24 @@ class _Rays:
         # march from the entry point: float32 offsets stay precise for far cameras
         self.entry = (o_idx + self.t_in[:, None] * d_idx).astype(np.float32)
         self.step = d_idx.astype(np.float32)
-        if settings.preintegrating:
-            self.offset = np.ones(len(o), np.float32)
-        elif settings.jittering:
-            self.offset = jitter_offsets(self.origins, self.directions, settings.jitter_seed)
-        else:
-            self.offset = np.full(len(o), 0.5, np.float32)
+        self.offset = _offsets(self.origins, self.directions, settings)
+
+    @classmethod
+    def allocate(cls, count):
+        """Uninitialised arrays for ``count`` rays, filled chunk by chunk (by
+        :func:`raycast_core._numba.camera_rays`) as :meth:`__init__` would fill them."""
+        self = cls.__new__(cls)
+        self.origins = np.empty((count, 3))
+        self.directions = np.empty((count, 3))
+        self.t_in = np.empty(count)
+        self.t_out = np.empty(count)
+        self.hit = np.empty(count, bool)
+        self.length = np.empty(count)
+        self.n = np.empty(count, np.int64)
+        self.entry = np.empty((count, 3), np.float32)
+        self.step = np.empty((count, 3), np.float32)
+        self.offset = np.empty(count, np.float32)
+        return self
 
     def positions(self, rows, k, sd):
         """``s_k`` (float32, shape of ``k``) of rays ``rows`` for sample indices ``k``
@@ -73,6 +87,15 @@ class _Rays:
 
     def last_length(self, rows, sd):
         return self.length[rows] - (self.n[rows] - 1) * float(sd)
+
+
+def _offsets(origins, directions, settings):
+    """Per-ray sample offsets (float32, (N,)): see :class:`_Rays`."""
+    if settings.preintegrating:
+        return np.ones(len(origins), np.float32)
+    if settings.jittering:
+        return jitter_offsets(origins, directions, settings.jitter_seed)
+    return np.full(len(origins), 0.5, np.float32)
 
 
 def jitter_offsets(origins, directions, seed=0):
@@ -427,21 +450,35 @@ def render_rays(volume, tf, origins, directions, settings=None, progress=None, c
     Numba is installed) or None / 'auto' (numba when available, else numpy).
     """
     settings = settings or Settings()
+    kernel = _engine(engine, settings)
     rays = _Rays(volume, origins, directions, settings)
-    N = rays.n.size
-    C = np.zeros((N, 3), np.float32)
-    O = np.zeros(N, np.float32)
     hits = np.flatnonzero(rays.hit)
     # neighbouring rays share cache lines of the volume: chunk in image order
     chunks = [hits[i:i + _CHUNK_RAYS] for i in range(0, hits.size, _CHUNK_RAYS)]
+    return _cast(volume, tf, rays, chunks, settings, kernel, progress, cancel, threads)
+
+
+def _cast(volume, tf, rays, chunks, settings, kernel, progress, cancel, threads, prepare=None):
+    """Composite ``chunks`` (index arrays) of ``rays`` on threads; RGBA (N, 4) float32.
+
+    ``prepare(chunk)``, when given, fills the chunk's rays first (in the worker thread);
+    then only the chunk's hits are cast.
+    """
+    N = rays.n.size
+    C = np.zeros((N, 3), np.float32)
+    O = np.zeros(N, np.float32)
     threads = threads or min(len(chunks), os.cpu_count() or 1) or 1
     stop = threading.Event()
 
     skip = _occupancy(volume, tf, settings)
-    kernel = _engine(engine, settings)
     exact_max = settings.method == "maximum" and settings.exact_maximum
 
     def work(chunk):
+        if prepare is not None:
+            if stop.is_set():
+                raise RenderCancelled()
+            prepare(chunk)
+            chunk = chunk[rays.hit[chunk]]
         if kernel is not None:
             c, o, peak = kernel(volume, tf, rays, settings, chunk, skip, stop)
         else:
@@ -454,20 +491,23 @@ def render_rays(volume, tf, origins, directions, settings=None, progress=None, c
             c, o = rgba[:, :3], rgba[:, 3]
         return chunk, c, o
 
-    total = max(int(rays.n[hits].sum()), 1)
-    done_samples = 0
+    # progress by samples taken, or (rays filled as they are cast) by rays
+    weights = [chunk.size for chunk in chunks] if prepare is not None else \
+        [int(rays.n[chunk].sum()) for chunk in chunks]
+    total = max(sum(weights), 1)
+    done = 0
     if progress:
         progress(0.0)
     with ThreadPoolExecutor(max_workers=threads) as pool:
         futures = [pool.submit(work, ch) for ch in chunks]
         try:
-            for fut in futures:
+            for fut, weight in zip(futures, weights):
                 chunk, c, o = fut.result()
                 C[chunk] = c
                 O[chunk] = o
-                done_samples += int(rays.n[chunk].sum())
+                done += weight
                 if progress:
-                    progress(min(done_samples / total, 1.0))
+                    progress(min(done / total, 1.0))
                 if cancel is not None and cancel():
                     raise RenderCancelled()
         except BaseException:
@@ -530,8 +570,22 @@ def render(volume, tf, camera, settings=None, progress=None, cancel=None, thread
     """
     settings = settings or Settings()
     s = settings.supersampling
-    o, d = camera.pixel_rays(s)
-    rgba = render_rays(volume, tf, o.reshape(-1, 3), d.reshape(-1, 3), settings,
-                       progress=progress, cancel=cancel, threads=threads, engine=engine)
+    kernel = _engine(engine, settings)
+    if kernel is not None:
+        # compiled: each worker makes its chunk's rays itself, so the set-up runs in parallel
+        from . import _numba
+        N = camera.height * camera.width * s * s
+        rays = _Rays.allocate(N)
+        chunks = [np.arange(i, min(i + _CHUNK_RAYS, N)) for i in range(0, N, _CHUNK_RAYS)]
+
+        def prepare(chunk):
+            _numba.camera_rays(camera, s, volume, settings, rays, chunk[0], chunk[-1] + 1)
+
+        rgba = _cast(volume, tf, rays, chunks, settings, kernel, progress, cancel, threads,
+                     prepare)
+    else:
+        o, d = camera.pixel_rays(s)
+        rgba = render_rays(volume, tf, o.reshape(-1, 3), d.reshape(-1, 3), settings,
+                           progress=progress, cancel=cancel, threads=threads, engine="numpy")
     rgba = rgba.reshape(camera.height, camera.width, s * s, 4)
     return rgba.mean(axis=2, dtype=np.float32) if s > 1 else rgba[:, :, 0]

@@ -53,8 +53,9 @@ def intersect_box(origins, directions, lo, hi):
         inside = (o >= lo) & (o <= hi)
         tmin = np.where(parallel, np.where(inside, -np.inf, np.inf), tmin)
         tmax = np.where(parallel, np.where(inside, np.inf, -np.inf), tmax)
-    t_in = np.maximum(tmin.max(axis=1), 0.0)
-    t_out = tmax.min(axis=1)
+    # column by column: much faster than reducing over an axis of length 3
+    t_in = np.maximum(np.maximum(np.maximum(tmin[:, 0], tmin[:, 1]), tmin[:, 2]), 0.0)
+    t_out = np.minimum(np.minimum(tmax[:, 0], tmax[:, 1]), tmax[:, 2])
     hit = t_out > t_in
     t_in[~hit] = 0.0
     t_out[~hit] = 0.0
@@ -75,7 +76,22 @@ def _to_index(volume, origins, directions):
     m = volume.world_to_index()
     o = np.atleast_2d(np.asarray(origins, dtype=np.float64))
     d = np.atleast_2d(np.asarray(directions, dtype=np.float64))
-    return o @ m[:3, :3].T + m[:3, 3], d @ m[:3, :3].T
+    return _affine(o, m, True), _affine(d, m, False)
+
+
+def _affine(p, m, translate):
+    """``p @ m[:3, :3].T (+ m[:3, 3])`` for p (N, 3), summed left to right (no BLAS, whose
+    order and fused multiply-adds vary): the compiled kernels repeat it bit for bit."""
+    out = np.empty(p.shape)
+    x, y, z = p[:, 0], p[:, 1], p[:, 2]
+    for a in range(3):
+        v = x * m[a, 0]
+        v += y * m[a, 1]
+        v += z * m[a, 2]
+        if translate:
+            v += m[a, 3]
+        out[:, a] = v
+    return out
 
 
 def sample_count(chord_length, sample_distance):

@@ -231,3 +231,28 @@ def test_numba_accumulate_with_nothing_occupied():
     s = rc.Settings(sample_distance=0.02, background=(0.1, 0.2, 0.3))
     np.testing.assert_allclose(rc.render(vol, tf, cam, s, engine="numba"),
                                rc.render(vol, tf, cam, s, engine="numpy"), atol=1e-6)
+
+
+@needs_numba
+@pytest.mark.parametrize("supersampling", [1, 3])
+@pytest.mark.parametrize("where", ["outside", "inside"])
+def test_numba_camera_rays_are_the_numpy_rays_bit_for_bit(supersampling, where):
+    """With Numba, render() makes each chunk's rays in the worker threads: they must be
+    exactly (not just closely) the rays that Camera.pixel_rays and _Rays give."""
+    c, si = np.cos(0.3), np.sin(0.3)    # a rotated, shifted, anisotropic grid
+    matrix = np.array([[c, -si, 0, 0.1], [si, c, 0, -0.05], [0, 0, 1, 0.02], [0, 0, 0, 1]])
+    vol = rc.Volume(corner_blobs(12).data, spacing=(1.4, 1.0, 0.8), matrix=matrix)
+    if where == "outside":
+        cam = rc.Camera.look_at((1.3, -2.2, 0.9), (0.1, 0, 0), fov=75, width=37, height=23)
+    else:
+        cam = rc.Camera.look_at((0.2, 0.1, 0.05), (0, 0, 0), fov=100, width=20, height=30)
+    s = rc.Settings(sample_distance=0.013, supersampling=supersampling, jitter=True)
+    o, d = cam.pixel_rays(supersampling)
+    want = render_mod._Rays(vol, o.reshape(-1, 3), d.reshape(-1, 3), s)
+    got = render_mod._Rays.allocate(want.n.size)
+    _numba.camera_rays(cam, supersampling, vol, s, got, 0, 7)   # two chunks
+    _numba.camera_rays(cam, supersampling, vol, s, got, 7, want.n.size)
+    assert want.hit.any() and (where == "inside" or not want.hit.all())
+    for name in ("origins", "directions", "t_in", "t_out", "hit", "length", "n", "entry",
+                 "step", "offset"):
+        np.testing.assert_array_equal(getattr(got, name), getattr(want, name), err_msg=name)
