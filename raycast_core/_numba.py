@@ -3,10 +3,12 @@
 Nothing here is required: without Numba (``pip install numba``, the ``fast`` extra)
 :func:`available` is False and :func:`raycast_core.render` runs its NumPy path. The kernels
 do what :func:`raycast_core.render.march` does, one ray at a time, sample by sample, with the
-same float32 sample positions, trilinear arithmetic and transfer-function lookup, float64
-compositing carries and the same empty-space skipping rule, so their images equal the NumPy
-path's to 1e-5 (they differ by float rounding in the order of sums; a ray whose opacity lands
-within rounding of the cutoff may terminate one sample apart). They release the GIL, so the
+same float32 sample positions, trilinear arithmetic and transfer-function lookup, the same
+float64 opacities (:func:`raycast_core.compositing.corrected_opacity`) and transmittance
+products, and the same empty-space skipping rule. They are compiled without fused
+multiply-adds (NumPy has none), so the densities, opacities and transmittance are bit for bit
+the NumPy path's: every ray stops at the same sample, and the images agree to float32
+rounding of the colour sums (1e-6; in practice they are equal). They release the GIL, so the
 renderer's threads over chunks of rays run them in parallel. Records (``cast_ray``) always use
 the NumPy path. :func:`camera_rays` makes a chunk's camera rays in the worker thread (bit for
 bit those of ``Camera.pixel_rays`` and ``render._Rays``), so no single-threaded set-up runs
@@ -16,9 +18,9 @@ Accumulate without pre-integration (the common case) has its own kernel, :func:`
 blocks of samples per ray taken in short dependency-free loops (positions, densities, table
 lookups) before one compositing loop, samples of zero alpha composited as o = 0 (no change),
 jumps over empty macrocells from each block's start, each ray's span inside the occupied box
-found in the kernel, and the opacity correction of full-length segments interpolated in a
-table (:func:`_opacity_table`) whose grid is chosen so that it is within 1e-9 of the exact
-value per sample (else, e.g. for alpha near 1, computed per sample as the NumPy path does).
+found in the kernel, and the opacity correction of full-length segments interpolated in the
+table of :func:`raycast_core.compositing.opacity_table` (within 1e-9 of the exact value per
+sample) as the NumPy path does.
 """
 
 import math
@@ -124,7 +126,7 @@ if _AVAILABLE:  # pragma: no branch
 
     @njit(**_inline)
     def _tf(keys, wsc, base, delta, d, out):
-        # = TransferFunction.channels: the interval, then base + w * delta
+        # = TransferFunction.channels: the interval, then base + w * delta; returns (lo, w)
         K = keys.shape[0]
         lo = 0
         for q in range(1, K):
@@ -135,6 +137,22 @@ if _AVAILABLE:  # pragma: no branch
         w = min(w, np.float32(1.0))
         for c in range(4):
             out[c] = delta[lo, c] * w + base[lo, c]
+        return lo, w
+
+    @njit(**_inline)
+    def _corrected(alpha, lo, w, seg, sd, ref, ot, M, use_table):
+        # = compositing.corrected_opacity for one sample (float64): the opacity table's
+        # linear interpolation for full-length segments, else the formula in float64
+        if use_table and alpha < np.float32(1.0) and seg == sd:
+            g = w * np.float32(M)
+            gi = min(np.uint64(g), np.uint64(M - 1))
+            gf = np.float64(g - np.float32(gi))
+            t0 = np.uint64(lo) * np.uint64(M + 1) + gi
+            o0 = ot[t0]
+            return o0 + (ot[t0 + np.uint64(1)] - o0) * gf
+        if alpha >= np.float32(1.0):
+            return 1.0
+        return -math.expm1(math.log1p(-np.float64(alpha)) * np.float64(seg / ref))
 
     @njit(**_inline)
     def _rgba64(keys64, cols64, d, out):
@@ -233,8 +251,11 @@ if _AVAILABLE:  # pragma: no branch
                keys, wsc, base, delta, entry, step, n_all, length_all, offset_all,
                rows, k_first, k_last, method, sd, cutoff_tol, Y, correction, ref,
                use_skip, dist, mshape0, mshape1, mshape2, msize,
-               preint, ptable, psize, plength, keys64, cols64, substeps, ref64,
+               preint, ptable, psize, plength, keys64, cols64, substeps, ref64, otable,
                C_out, O_out, value_out):
+        ot = otable.ravel()
+        M = otable.shape[1] - 1
+        use_table = M > 0
         rgba = np.empty(4, np.float32)
         vals = np.empty(4, np.float32)
         E = np.empty(3)
@@ -335,21 +356,17 @@ if _AVAILABLE:  # pragma: no branch
                 d = _density(flat, sx, sy, sz, nx, ny, nz, low, span, scale_low, scale_span,
                              px, py, pz)
                 if method == 0:
-                    _tf(keys, wsc, base, delta, d, rgba)
+                    lo, wt = _tf(keys, wsc, base, delta, d, rgba)
                     alpha = rgba[3]
                     if correction:
                         if k == n - 1:
                             seg = np.float32(L - (n - 1) * np.float64(sd))
                         else:
                             seg = sd
-                        ratio = seg / ref
-                        if alpha >= np.float32(1.0):
-                            lr = -np.inf
-                        else:
-                            lr = np.log1p(-alpha) * ratio
-                        a = -np.expm1(lr)
+                        a = _corrected(alpha, lo, wt, seg, sd, ref, ot, M, use_table)
+                        a = a if alpha != np.float32(0.0) else 0.0
                     else:
-                        a = alpha
+                        a = np.float64(alpha)
                     w = T * np.float64(a)
                     Cr += w * rgba[0]
                     Cg += w * rgba[1]
@@ -419,7 +436,7 @@ if _AVAILABLE:  # pragma: no branch
         stop = min(n, np.int64(math.ceil(t_hi / d64) + 1))
         return k, stop
 
-    @njit(nogil=True, cache=True, fastmath={"contract"}, error_model="numpy",
+    @njit(nogil=True, cache=True, fastmath=False, error_model="numpy",
           boundscheck=False)
     def _accumulate(flat, sx, sy, sz, nx, ny, nz, low, span, scale_low, scale_span,
                     keys, wsc, base, delta, entry, step, n_all, length_all, offset_all,
@@ -463,10 +480,8 @@ if _AVAILABLE:  # pragma: no branch
         dyz = dy + dz
         dxyz = dx + dy + dz
         K = keys.shape[0]
-        ratio = sd / ref
         inv = np.float32(1.0 / msize)
-        M = otable.shape[0] - 1
-        Mf = np.float32(M)
+        M = otable.shape[1] - 1
         use_table = correction and M > 0
         # per table interval, one row: key, weight scale, then base and delta of a, r, g, b
         P = 10
@@ -480,12 +495,7 @@ if _AVAILABLE:  # pragma: no branch
                 par[q * P + 4 + 2 * c] = base[q, c]
                 par[q * P + 5 + 2 * c] = delta[q, c]
         # the opacity table by interval: ot[lo * (M + 1) + grid step]
-        M1 = M + 1
-        ot = np.empty(max(M1 * otable.shape[1], 1), np.float64)
-        if M > 0:
-            for q in range(otable.shape[1]):
-                for g_ in range(M1):
-                    ot[q * M1 + g_] = otable[g_, q]
+        ot = otable.ravel()
         uP = np.uint64(P)
         dens = np.empty(B, np.float32)
         fxs = np.empty(B, np.float32)
@@ -497,8 +507,6 @@ if _AVAILABLE:  # pragma: no branch
         cr = np.empty(B, np.float32)
         cg = np.empty(B, np.float32)
         cb = np.empty(B, np.float32)
-        uM1 = np.uint64(M1)
-        uM = np.uint64(max(M - 1, 0))
         for i in range(rows.shape[0]):
             r = rows[i]
             n = n_all[r]
@@ -517,6 +525,7 @@ if _AVAILABLE:  # pragma: no branch
             Cb = 0.0
             last_start = (n - 1) * np.float64(sd)
             s_last = np.float32(last_start + np.float64(off) * (L - last_start))
+            seg_last = np.float32(L - last_start)
             done = False
             while k < stop and not done:
                 if use_skip:
@@ -596,20 +605,8 @@ if _AVAILABLE:  # pragma: no branch
                     alpha = par[pl + np.uint64(3)] * w + par[pl + np.uint64(2)]
                     kk = k + j
                     if correction:
-                        if use_table and alpha < one and kk != n - 1:
-                            # linear in the table between grid steps
-                            g = w * Mf
-                            gi = min(np.uint64(g), uM)
-                            gf = np.float64(g - np.float32(gi))
-                            t0 = np.uint64(los[j]) * uM1 + gi
-                            o0 = ot[t0]
-                            o = o0 + (ot[t0 + np.uint64(1)] - o0) * gf
-                        elif alpha >= one:
-                            o = 1.0
-                        else:
-                            rr = np.float32(np.float32(L - (n - 1) * np.float64(sd)) / ref) \
-                                if kk == n - 1 else ratio
-                            o = np.float64(-np.expm1(np.log1p(-alpha) * rr))
+                        seg = seg_last if kk == n - 1 else sd
+                        o = _corrected(alpha, los[j], w, seg, sd, ref, ot, M, use_table)
                     else:
                         o = np.float64(alpha)
                     # o = 0 (zero alpha) leaves C and T exactly as they are
@@ -722,49 +719,6 @@ def camera_rays(camera, supersampling, volume, settings, rays, start, stop):
     rays.offset[part] = _offsets(rays.origins[part], rays.directions[part], settings)
 
 
-# per-sample bound on the error of the tabulated opacity: 1e4 samples stay within 1e-5
-_TABLE_ERROR = 1e-9
-_TABLE_STEPS = (1024, 4096, 16384, 65536)
-_tables = {}
-
-
-def _opacity_table(tf, sd, reference_distance):
-    """Corrected opacity ``1 - (1 - a) ** (sd / reference_distance)`` of full-length segments
-    on a grid of M + 1 weights across each table interval: ``(M + 1, K)`` float64, where
-    linear interpolation between grid points is within ``_TABLE_ERROR`` of the exact value
-    (alpha is linear in the weight inside an interval, so the corrected opacity is smooth
-    there: the error is at most h^2 / 8 max |g''|). Empty ``(1, 0)`` when no grid of
-    ``_TABLE_STEPS`` is fine enough (alpha near 1 with a ratio below 2): then the kernel
-    computes each opacity."""
-    key = (tuple(tf.rows), float(np.float32(sd)), float(np.float32(reference_distance)))
-    table = _tables.get(key)
-    if table is not None:
-        return table
-    r32 = np.float32(sd) / np.float32(reference_distance)
-    r = float(r32)
-    a0 = tf.colors[:, 3].astype(np.float64)
-    da = np.array(tf._delta[3], np.float64)
-    a_max = np.maximum(a0, a0 + da)
-    if np.any(a_max >= 1.0):
-        curv = np.inf
-    else:
-        curv = float(np.max(da ** 2 * r * abs(1.0 - r) * (1.0 - a_max) ** min(r - 2.0, 0.0)))
-    table = np.zeros((1, 0))
-    for M in _TABLE_STEPS:
-        if curv / (8.0 * M * M) <= _TABLE_ERROR:
-            w = (np.arange(M + 1, dtype=np.float64) / M).astype(np.float32)
-            alpha = tf._delta[3][None, :] * w[:, None] + tf._base[3][None, :]   # float32
-            alpha = np.minimum(alpha.astype(np.float64), 1.0)
-            with np.errstate(divide="ignore"):
-                table = -np.expm1(r * np.log1p(-alpha))
-            table = np.ascontiguousarray(table)
-            break
-    if len(_tables) > 16:
-        _tables.clear()
-    _tables[key] = table
-    return table
-
-
 def _run(volume, tf, rays, settings, chunk, skip, stop):
     """Composite rays ``chunk``; returns C (R, 3), O (R,), value (R,) as march does."""
     from .render import RenderCancelled, _occupied_span
@@ -814,8 +768,8 @@ def _run(volume, tf, rays, settings, chunk, skip, stop):
     delta = np.ascontiguousarray(np.stack(tf._delta, axis=1))
     strides = sampler.strides
     shape = sampler.shape
-    from .compositing import _CUTOFF_TOLERANCE
-    cutoff_tol = float(np.float32(settings.opacity_cutoff - _CUTOFF_TOLERANCE))
+    from .compositing import cutoff_threshold, opacity_table
+    cutoff_tol = cutoff_threshold(settings)
     if fused:
         _accumulate(sampler.flat, strides[0], strides[1], strides[2], shape[0], shape[1],
                     shape[2], sampler.low, sampler.span, bool(sampler.low != 0.0),
@@ -824,7 +778,7 @@ def _run(volume, tf, rays, settings, chunk, skip, stop):
                     k_first.astype(np.int64), k_last.astype(np.int64), sd, cutoff_tol,
                     bool(settings.opacity_correction), np.float32(settings.reference_distance),
                     skip is not None, dist, mshape[0], mshape[1], mshape[2], msize,
-                    _opacity_table(tf, sd, settings.reference_distance), use_box, box_lo,
+                    opacity_table(tf, sd, settings.reference_distance), use_box, box_lo,
                     box_hi, C, O)
     else:
         _march(sampler.flat, strides[0], strides[1], strides[2], shape[0], shape[1], shape[2],
@@ -837,7 +791,8 @@ def _run(volume, tf, rays, settings, chunk, skip, stop):
                np.float32(settings.reference_distance), skip is not None, dist,
                mshape[0], mshape[1], mshape[2], msize, preint, ptable, psize,
                np.float32(plength), keys64, cols64, int(substeps),
-               float(settings.reference_distance), C, O, value)
+               float(settings.reference_distance),
+               opacity_table(tf, sd, settings.reference_distance), C, O, value)
     if method in (1, 2):
         rgba = tf.premultiplied(value)
         C, O = rgba[:, :3].copy(), rgba[:, 3].copy()

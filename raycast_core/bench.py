@@ -238,10 +238,10 @@ def main(args):
     if "numba" in engines:
         worst = max(float(np.abs(images["numba"][m] - images["numpy"][m]).max())
                     for m in args.methods)
-        over = sum(int((np.abs(images["numba"][m] - images["numpy"][m]).max(axis=-1) > 1e-5)
+        over = sum(int((np.abs(images["numba"][m] - images["numpy"][m]).max(axis=-1) > 1e-6)
                        .sum()) for m in args.methods)
         print(f"numba against numpy: largest pixel difference {worst:.2e} "
-              f"({over} pixels over 1e-5 in all methods)")
+              f"({over} pixels over 1e-6 in all methods)")
     print()
     s = Settings(sample_distance=sd)
     for e in engines:

@@ -5,11 +5,12 @@ Each method is a small state machine over blocks of samples of many rays at once
 contiguous row). The whole-image renderer and the per-ray records run the same code, so they
 agree sample by sample.
 
-Accumulate works in optical depth: with ``tau_n = -ln(1 - o_n)`` the transmittance before
-sample n is ``exp(-(tau_1 + ... + tau_(n-1)))``. Within a block the sums are float32 (at most a
-few dozen terms); from block to block the transmittance and the colour are carried in float64,
-so 10^4 or more samples per ray stay within 1e-6 of a float64 computation (a float32 product
-of 1 - o_n drifts by 1e-4 there, as each factor near 1 rounds the same way).
+Accumulate carries the transmittance ``T = (1 - o_1) ... (1 - o_n)`` and the colour in float64,
+multiplied sample after sample in order, with each opacity o_n in float64: 10^4 or more samples
+per ray stay within 1e-6 of an exact computation (a float32 product of 1 - o_n drifts by 1e-4
+there, as each factor near 1 rounds the same way). The compiled kernels (``_numba``) do the
+same operations in the same order, so their transmittance, and with it the sample at which
+a ray reaches the opacity cutoff, is the same to the last bit, not just to rounding.
 """
 
 import copy
@@ -22,10 +23,8 @@ from .settings import Settings
 
 __all__ = ["composite", "Composite", "FORMULAS", "LEGEND"]
 
-# float32 rounding of 1 - prod(1 - o) against the cutoff
+# an opacity this close below the cutoff counts as reaching it (float32 rounding of O)
 _CUTOFF_TOLERANCE = 2e-7
-# optical depth standing for "opaque" (exp(-80) ~ 2e-35: zero for every output, finite in sums)
-_TAU_MAX = np.float32(80.0)
 
 
 class _Method:
@@ -58,6 +57,11 @@ class _Method:
         return j, rec
 
 
+def cutoff_threshold(settings):
+    """The opacity O at or above which a ray has reached the opacity cutoff X."""
+    return float(np.float32(settings.opacity_cutoff - _CUTOFF_TOLERANCE))
+
+
 class _Accumulate(_Method):
     terminates = True
     per_ray = ("C", "T")
@@ -68,36 +72,26 @@ class _Accumulate(_Method):
         self.T = np.ones(n_rays, np.float64)  # transmittance, O = 1 - T
 
     def samples(self, d, lengths, valid):
-        """Per sample: the table's (r, g, b, alpha), the opacity o and the optical depth
-        tau = -ln(1 - o), and the premultiplied emission (o r, o g, o b); all (B, R)."""
-        r, g, b, alpha = self.tf.channels(d)
+        """Per sample: the table's (r, g, b, alpha) (float32), the opacity o after opacity
+        correction (float64) and the premultiplied emission (o r, o g, o b); all (B, R)."""
+        tf = self.tf
+        lo, w = tf._interval_weights(d)
+        r, g, b, alpha = [tf._channel(c, lo, w) for c in range(4)]
         alpha *= valid
-        s = self.settings
-        with np.errstate(divide="ignore"):
-            lr = np.log1p(-alpha)      # -inf where alpha = 1
-        if s.opacity_correction:
-            ratio = lengths / np.float32(s.reference_distance)
-            ratio *= valid             # 0 * -inf would be NaN: invalid alpha is 0 already
-            lr *= ratio
-        a = np.expm1(lr)
-        np.negative(a, out=a)
-        tau = np.negative(lr, out=lr)
-        np.minimum(tau, _TAU_MAX, out=tau)
-        return (r, g, b, alpha), a, tau, (a * r, a * g, a * b)
+        o = corrected_opacity(tf, alpha, lo, w, lengths, self.settings)
+        return (r, g, b, alpha), o, (o * r, o * g, o * b)
 
     def step(self, d, lengths, valid, record):
-        table, a, tau, emission = self.samples(d, lengths, valid)
-        B, R = tau.shape
-        f64 = record  # records: float64 all along (blocks are long, rays few)
-        cum = np.empty((B + 1, R), np.float64 if f64 else np.float32)
-        cum[0] = 0.0
-        np.cumsum(tau, axis=0, out=cum[1:]) if f64 else _column_cumsum(tau, cum)
-        trans = np.exp(-cum)                        # (B + 1, R): before sample 1 .. after B
-        T0 = self.T if f64 else self.T.astype(np.float32)
-        trans *= T0
+        table, a, emission = self.samples(d, lengths, valid)
+        B, R = a.shape
+        # (B + 1, R): the transmittance before sample 1 .. after sample B, one product at a
+        # time (cumprod along the samples is sequential: T_n = T_(n-1) * (1 - o_n))
+        trans = np.empty((B + 1, R), np.float64)
+        trans[0] = self.T
+        np.subtract(1.0, a, out=trans[1:])
+        np.cumprod(trans, axis=0, out=trans)
         before, after = trans[:-1], trans[1:]
-        X = self.settings.opacity_cutoff
-        reached = (1.0 - after) >= (X - _CUTOFF_TOLERANCE)
+        reached = (1.0 - after) >= cutoff_threshold(self.settings)
         reached &= valid
         j = _first_true(reached)
         done = j >= 0
@@ -118,8 +112,7 @@ class _Accumulate(_Method):
             self.C = self.C + np.stack([np.einsum("br,br->r", before, e) for e in emission],
                                        axis=-1)
         last = np.where(done, j + 1, B)
-        depth = cum[last, np.arange(R)].astype(np.float64)
-        self.T = self.T * np.exp(-depth)
+        self.T = trans[last, np.arange(R)]
         return j, rec
 
     def final(self):
@@ -139,24 +132,116 @@ class _Preintegrated(_Accumulate):
 
     def samples(self, d, lengths, valid):
         front, back = d[:-1], d[1:]
-        E, a, tau = self.table.segments(front, back, lengths)
-        a *= valid
-        tau *= valid
+        E, _, tau = self.table.segments(front, back, lengths)
         for e in E:
             e *= valid
-        # the segment's colour (E / a): what the row's c shows, so that o c = E
+        o = -np.expm1(-(tau * valid).astype(np.float64))   # as _numba._march
+        a = o.astype(np.float32)
+        # the segment's colour (E / o): what the row's c shows, so that o c = E
         with np.errstate(divide="ignore", invalid="ignore"):
             c = [np.where(a > 0, e / a, 0.0).astype(np.float32) for e in E]
-        return (c[0], c[1], c[2], a), a, tau, E
+        return (c[0], c[1], c[2], a), o, E
 
 
-def _column_cumsum(x, out):
-    """``out[1:] = cumsum(x, axis=0)`` for (B, R) float32, row by row (faster than
-    ``np.cumsum`` along a short axis)."""
-    acc = out[0]
-    for i in range(x.shape[0]):
-        acc = np.add(acc, x[i], out=out[i + 1])
-    return out
+# -- opacity correction -------------------------------------------------------------------------
+# per-sample bound on the error of the tabulated opacity: 1e4 samples stay within 1e-5
+_TABLE_ERROR = 1e-9
+_TABLE_STEPS = (1024, 4096, 16384, 65536)
+_tables = {}
+
+
+def corrected_opacity(tf, alpha, lo, w, lengths, settings):
+    """Opacity ``1 - (1 - alpha) ** (l / reference_distance)`` of each sample, float64.
+
+    ``alpha``, ``w`` (float32) and ``lo`` are the table's alpha, weight and interval per
+    sample (:meth:`TransferFunction._interval_weights`), ``lengths`` (float32) the length each
+    sample stands for. Samples of the full sample distance (alpha < 1) interpolate the
+    :func:`opacity_table` (within 1e-9 of the formula and much faster); others evaluate the
+    formula in float64. Zero alpha gives exactly 0. The compiled kernel does the same.
+    """
+    if not settings.opacity_correction:
+        return alpha.astype(np.float64)
+    sd = np.float32(settings.sample_distance)
+    ref = np.float32(settings.reference_distance)
+    table = opacity_table(tf, sd, ref)
+    M = table.shape[1] - 1
+    if M > 0:
+        # one gather per sample: (value, step to the next grid point) as a complex number
+        pairs = _opacity_pairs(table)
+        g = w * np.float32(M)
+        gi = g.astype(np.intp)
+        np.minimum(gi, M - 1, out=gi)
+        gf = g - gi.astype(np.float32)
+        t0 = lo * M
+        t0 += gi
+        v = pairs.take(t0)
+        o = v.imag * gf
+        o += v.real
+        direct = (lengths != sd)
+        direct |= alpha >= 1.0
+        direct = np.flatnonzero(direct.ravel())
+    else:
+        o = np.empty(alpha.shape)
+        direct = np.arange(alpha.size)
+    if direct.size:
+        a = alpha.ravel()[direct].astype(np.float64)
+        ratio = (lengths.ravel()[direct] / ref).astype(np.float64)
+        with np.errstate(divide="ignore"):
+            lr = np.log1p(-a)       # -inf at alpha = 1: o = 1 (invalid samples: 0 * 0)
+        lr *= ratio
+        np.nan_to_num(lr, copy=False, nan=0.0)
+        o.ravel()[direct] = -np.expm1(lr)
+    o *= alpha != 0
+    return o
+
+
+
+
+def _opacity_pairs(table):
+    """(K * M,) complex128: grid value + 1j * (next grid value - it) of each table step."""
+    key = ("pairs", id(table))
+    pairs = _tables.get(key)
+    if pairs is None or pairs[0] is not table:
+        v = table[:, :-1] + 1j * (table[:, 1:] - table[:, :-1])
+        pairs = _tables[key] = (table, np.ascontiguousarray(v).ravel())
+    return pairs[1]
+
+
+def opacity_table(tf, sd, reference_distance):
+    """Corrected opacity ``1 - (1 - a) ** (sd / reference_distance)`` of full-length segments
+    on a grid of M + 1 weights across each table interval: ``(K, M + 1)`` float64 (row q:
+    interval q), where linear interpolation between grid points is within ``_TABLE_ERROR``
+    of the exact value (alpha is linear in the weight inside an interval, so the corrected
+    opacity is smooth there: the error is at most h^2 / 8 max |g''|). Empty ``(0, 1)`` when
+    no grid of ``_TABLE_STEPS`` is fine enough (alpha near 1 with a ratio below 2): then each
+    opacity is computed (see :func:`corrected_opacity`)."""
+    key = (tuple(tf.rows), float(np.float32(sd)), float(np.float32(reference_distance)))
+    table = _tables.get(key)
+    if table is not None:
+        return table
+    r32 = np.float32(sd) / np.float32(reference_distance)
+    r = float(r32)
+    a0 = tf.colors[:, 3].astype(np.float64)
+    da = np.array(tf._delta[3], np.float64)
+    a_max = np.maximum(a0, a0 + da)
+    if np.any(a_max >= 1.0):
+        curv = np.inf
+    else:
+        curv = float(np.max(da ** 2 * r * abs(1.0 - r) * (1.0 - a_max) ** min(r - 2.0, 0.0)))
+    table = np.zeros((0, 1))
+    for M in _TABLE_STEPS:
+        if curv / (8.0 * M * M) <= _TABLE_ERROR:
+            w = (np.arange(M + 1, dtype=np.float64) / M).astype(np.float32)
+            alpha = tf._delta[3][None, :] * w[:, None] + tf._base[3][None, :]   # float32
+            alpha = np.minimum(alpha.astype(np.float64), 1.0)
+            with np.errstate(divide="ignore"):
+                table = -np.expm1(r * np.log1p(-alpha))
+            table = np.ascontiguousarray(table.T)
+            break
+    if len(_tables) > 16:
+        _tables.clear()
+    _tables[key] = table
+    return table
 
 
 class _Average(_Method):

@@ -561,7 +561,7 @@ def render(volume, tf, camera, settings=None, progress=None, cancel=None, thread
     engine : {'auto', 'numpy', 'numba'}, optional
         'auto' (default; also the environment variable ``RAYCAST_ENGINE``) uses the
         compiled Numba kernels when Numba is installed, else NumPy. Both give the same
-        image to 1e-5.
+        image to 1e-6 (every ray stops at the same sample).
 
     Returns
     -------

@@ -119,19 +119,25 @@ class TransferFunction:
 
         Same values as :meth:`__call__`; faster for large arrays.
         """
+        lo, w = self._interval_weights(densities)
+        return [self._channel(c, lo, w) for c in channels]
+
+    def _interval_weights(self, densities):
+        """Each density's table interval (intp) and its weight in [0, 1] inside it (float32):
+        channel c is then ``delta[c][lo] * w + base[c][lo]``."""
         d = np.asarray(densities, dtype=np.float32)
         lo = self._interval(d)
         w = d - self.keys.take(lo)
         w *= self._w_scale.take(lo)
         np.maximum(w, 0.0, out=w)
         np.minimum(w, 1.0, out=w)
-        out = []
-        for c in channels:
-            v = self._delta[c].take(lo)
-            v *= w
-            v += self._base[c].take(lo)
-            out.append(v)
-        return out
+        return lo, w
+
+    def _channel(self, c, lo, w):
+        v = self._delta[c].take(lo)
+        v *= w
+        v += self._base[c].take(lo)
+        return v
 
     def _interval(self, d):
         # the number of keys <= d, less one: at a repeated key the later row starts

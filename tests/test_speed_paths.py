@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 
 import raycast_core as rc
-from raycast_core import _numba
+from raycast_core import _numba, compositing
 
 render_mod = importlib.import_module("raycast_core.render")
 
@@ -132,7 +132,7 @@ def test_numba_gives_the_numpy_image(options, tf):
                     supersampling=2, background=(0.1, 0.2, 0.3), **options)
     a = rc.render(vol, tf, cam, s, engine="numba")
     b = rc.render(vol, tf, cam, s, engine="numpy")
-    np.testing.assert_allclose(a, b, atol=1e-5)
+    np.testing.assert_allclose(a, b, atol=1e-6)
 
 
 @needs_numba
@@ -145,7 +145,7 @@ def test_numba_handles_every_stored_dtype(dtype):
         s = rc.Settings(method=method, sample_distance=0.03, density_matching_value=0.3)
         np.testing.assert_allclose(rc.render(vol, CLEAR_LOW, camera(8, 8), s, engine="numba"),
                                    rc.render(vol, CLEAR_LOW, camera(8, 8), s, engine="numpy"),
-                                   atol=1e-5)
+                                   atol=1e-6)
 
 
 @needs_numba
@@ -167,17 +167,16 @@ def test_numba_accumulate_kernel_gives_the_numpy_image(rows, sd, skipping, monke
     for cutoff in (0.95, 1.0):
         s = rc.Settings(sample_distance=sd, opacity_cutoff=cutoff)
         np.testing.assert_allclose(rc.render(vol, tf, cam, s, engine="numba"),
-                                   rc.render(vol, tf, cam, s, engine="numpy"), atol=1e-5)
+                                   rc.render(vol, tf, cam, s, engine="numpy"), atol=1e-6)
 
 
-@needs_numba
 @pytest.mark.parametrize("sd, ref", [(0.004, 0.1), (0.05, 0.1), (0.3, 0.1), (0.1, 0.1)])
 def test_opacity_table_is_within_its_bound(sd, ref):
     tf = rc.TransferFunction([(0.0, (0, 0, 0, 0)), (0.2, (0, 0, 0, 0.1)),
                               (0.6, (1, 0, 0, 0.9)), (1.0, (0, 0, 1, 0.4))])
-    table = _numba._opacity_table(tf, sd, ref)
-    assert table.shape[1] == len(tf.keys) and table.shape[0] - 1 in _numba._TABLE_STEPS
-    M = table.shape[0] - 1
+    table = compositing.opacity_table(tf, sd, ref)
+    assert table.shape[0] == len(tf.keys) and table.shape[1] - 1 in compositing._TABLE_STEPS
+    M = table.shape[1] - 1
     rng = np.random.default_rng(1)
     w = rng.random(20000).astype(np.float32)
     for q in range(len(tf.keys)):
@@ -186,16 +185,16 @@ def test_opacity_table_is_within_its_bound(sd, ref):
         g = w * np.float32(M)
         gi = np.minimum(g.astype(np.int64), M - 1)
         gf = (g - gi.astype(np.float32)).astype(np.float64)
-        approx = table[gi, q] + (table[gi + 1, q] - table[gi, q]) * gf
+        approx = table[q, gi] + (table[q, gi + 1] - table[q, gi]) * gf
         # within the grid's bound, plus what float32 rounding of alpha (at the point and
         # at the grid points: a few ulps) moves it
         r = float(np.float32(sd) / np.float32(ref))
         a64 = alpha.astype(np.float64)
         rounding = r * (1.0 - a64) ** (r - 1.0) * np.spacing(alpha).astype(np.float64)
-        assert np.all(np.abs(approx - exact) <= _numba._TABLE_ERROR + 3 * rounding + 1e-15)
+        assert np.all(np.abs(approx - exact) <= compositing._TABLE_ERROR + 3 * rounding + 1e-15)
     # alpha reaching 1 with a ratio below 2 has no fine enough grid: computed per sample
     opaque = rc.TransferFunction([(0.0, (0, 0, 0, 0)), (1.0, (1, 1, 1, 1))])
-    assert _numba._opacity_table(opaque, 0.004, 0.1).size == 0
+    assert compositing.opacity_table(opaque, 0.004, 0.1).size == 0
 
 
 @needs_numba
@@ -256,3 +255,20 @@ def test_numba_camera_rays_are_the_numpy_rays_bit_for_bit(supersampling, where):
     for name in ("origins", "directions", "t_in", "t_out", "hit", "length", "n", "entry",
                  "step", "offset"):
         np.testing.assert_array_equal(getattr(got, name), getattr(want, name), err_msg=name)
+
+
+@needs_numba
+def test_numba_and_numpy_rays_stop_at_the_same_sample():
+    """The engines carry the same float64 transmittance, bit for bit, so no ray whose
+    opacity lands within rounding of the cutoff stops one sample earlier in one of them.
+    (With a float32 carry in the NumPy path, 2 of these pixels differed by up to 2e-3.)"""
+    from raycast_core.bench import BENCH_TF
+    vol = rc.datasets.load("ct_phantom", size=96)
+    cam = rc.Camera.look_at((1.6, -2.4, 1.2), (0, 0, 0), fov=40, width=96, height=96)
+    tf = rc.TransferFunction(BENCH_TF)
+    for sd in (0.004, 0.0061):
+        for cutoff in (0.9, 0.95, 0.99):
+            s = rc.Settings(sample_distance=sd, opacity_cutoff=cutoff)
+            a = rc.render(vol, tf, cam, s, engine="numba")
+            b = rc.render(vol, tf, cam, s, engine="numpy")
+            np.testing.assert_allclose(a, b, atol=1e-6, rtol=0)
