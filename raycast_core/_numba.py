@@ -25,6 +25,7 @@ sample) as the NumPy path does.
 
 import math
 import os
+import threading
 
 import numpy as np
 
@@ -50,11 +51,12 @@ METHOD_IDS = {"accumulate": 0, "average": 1, "maximum": 2, "first": 3}
 
 
 def kernel_for(settings):
-    """A callable ``(volume, tf, rays, settings, chunk, skip, stop) -> (C, O, value)`` or
-    None when Numba is missing."""
+    """A callable ``(volume, tf, rays, settings, chunk, skip, stop) -> (C, O, value)`` for one
+    render (it prepares the kernels' arguments once, on its first chunk), or None when Numba
+    is missing."""
     if not _AVAILABLE:
         return None
-    return _run
+    return _Kernel()
 
 
 # -- the kernels --------------------------------------------------------------------------------
@@ -456,7 +458,7 @@ if _AVAILABLE:  # pragma: no branch
         # render._occupied_span), else it is [k_first, k_last). ``otable`` (M + 1, K)
         # holds the corrected opacity of full-length segments on a grid of M steps across
         # each table interval (empty: compute it). Element offsets are unsigned (the
-        # strides are non-negative, see _run): no wraparound code.
+        # strides are non-negative, see _arguments): no wraparound code.
         B = _BLOCK
         half = np.float32(0.5)
         zero = np.float32(0.0)
@@ -464,7 +466,7 @@ if _AVAILABLE:  # pragma: no branch
         xmax = np.float32(nx - 1)
         ymax = np.float32(ny - 1)
         zmax = np.float32(nz - 1)
-        # unsigned element offsets: the strides are non-negative (see _run), and unsigned
+        # unsigned element offsets: the strides are non-negative (see _arguments), and unsigned
         # indices need no wraparound
         usx = np.uint64(sx)
         usy = np.uint64(sy)
@@ -705,37 +707,94 @@ if _AVAILABLE:  # pragma: no branch
 def camera_rays(camera, supersampling, volume, settings, rays, start, stop):
     """Fill rays ``[start, stop)`` of ``rays`` (a ``render._Rays.allocate``; pixel-major, s*s
     sub-rays each) exactly as ``render._Rays(volume, *camera.pixel_rays(s), settings)``."""
-    from .render import _offsets
-    from .sampling import _MERGE_TOLERANCE
-    hw = camera.screen_half_width
-    _camera_rays(int(start), int(stop), camera.width, camera.height,
-                 int(supersampling) ** 2, camera.subpixel_offsets(supersampling), hw,
-                 hw * camera.height / camera.width, camera.rotation, camera.position,
-                 volume.world_to_index(), np.asarray(volume.shape, np.float64),
-                 float(settings.sample_distance), _MERGE_TOLERANCE, rays.origins,
-                 rays.directions, rays.t_in, rays.t_out, rays.hit, rays.length, rays.n,
-                 rays.entry, rays.step)
-    part = slice(start, stop)
-    rays.offset[part] = _offsets(rays.origins[part], rays.directions[part], settings)
+    CameraRays(camera, supersampling, volume, settings).fill(rays, start, stop)
 
 
-def _run(volume, tf, rays, settings, chunk, skip, stop):
-    """Composite rays ``chunk``; returns C (R, 3), O (R,), value (R,) as march does."""
-    from .render import RenderCancelled, _occupied_span
+class CameraRays:
+    """:func:`camera_rays` for many chunks of one render: the camera's and the volume's
+    constants are prepared once."""
+
+    def __init__(self, camera, supersampling, volume, settings):
+        from .sampling import _MERGE_TOLERANCE
+        hw = camera.screen_half_width
+        self.settings = settings
+        self.args = (camera.width, camera.height, int(supersampling) ** 2,
+                     camera.subpixel_offsets(supersampling), hw,
+                     hw * camera.height / camera.width, camera.rotation, camera.position,
+                     volume.world_to_index(), np.asarray(volume.shape, np.float64),
+                     float(settings.sample_distance), _MERGE_TOLERANCE)
+
+    def fill(self, rays, start, stop):
+        from .render import _offsets
+        _camera_rays(int(start), int(stop), *self.args, rays.origins, rays.directions,
+                     rays.t_in, rays.t_out, rays.hit, rays.length, rays.n, rays.entry,
+                     rays.step)
+        part = slice(start, stop)
+        rays.offset[part] = _offsets(rays.origins[part], rays.directions[part], self.settings)
+
+
+class _Kernel:
+    """The compiled kernels for one render: the arguments that do not depend on the chunk
+    are prepared once (the first chunk, under a lock), not in every worker for every chunk,
+    so the workers hold the GIL as little as possible."""
+
+    def __init__(self):
+        self._lock = threading.Lock()
+        self._args = None
+
+    def __call__(self, volume, tf, rays, settings, chunk, skip, stop):
+        """Composite rays ``chunk``; returns C (R, 3), O (R,), value (R,) as march does."""
+        from .render import RenderCancelled, _occupied_span
+
+        if stop is not None and stop.is_set():
+            raise RenderCancelled()
+        with self._lock:
+            if self._args is None:
+                self._args = _arguments(volume, tf, settings, skip)
+        a = self._args
+        chunk = np.asarray(chunk, np.int64)
+        R = chunk.size
+        C = np.zeros((R, 3), np.float32)
+        O = np.zeros(R, np.float32)
+        value = np.zeros(R, np.float32)
+        n = rays.n[chunk]
+        k_first = np.zeros(R, np.int64)
+        k_last = n.astype(np.int64)
+        if skip is not None and not a["use_box"]:
+            k_first, k_last = _occupied_span(skip, rays, chunk, a["sd"], k_last)
+        vol = a["volume"]
+        if a["fused"]:
+            _accumulate(*vol, *a["table"], rays.entry, rays.step, rays.n, rays.length,
+                        rays.offset, chunk, k_first, k_last, a["sd"], a["cutoff"],
+                        a["correction"], a["ref"], *a["skip"], a["otable"], a["use_box"],
+                        a["box_lo"], a["box_hi"], C, O)
+        else:
+            _march(*vol, *a["table"], rays.entry, rays.step, rays.n, rays.length, rays.offset,
+                   chunk, k_first, k_last, a["method"], a["sd"], a["cutoff"], a["Y"],
+                   a["correction"], a["ref"], *a["skip"], *a["preint"], a["otable"], C, O,
+                   value)
+        method = a["method"]
+        if method in (1, 2):
+            rgba = tf.premultiplied(value)
+            C, O = rgba[:, :3].copy(), rgba[:, 3].copy()
+        elif method == 3:
+            rgba = np.where((value > 0)[:, None], a["hit_c"], a["miss_c"]).astype(np.float32)
+            C, O = rgba[:, :3].copy(), rgba[:, 3].copy()
+        # rays without samples (a zero-length chord) keep the background
+        empty = n == 0
+        if empty.any():
+            C[empty] = 0.0
+            O[empty] = 0.0
+        return C, O, value
+
+
+def _arguments(volume, tf, settings, skip):
+    """The kernels' arguments that are the same for every chunk of a render."""
+    from .compositing import cutoff_threshold, opacity_table
     from .sampling import _Sampler
 
-    if stop is not None and stop.is_set():
-        raise RenderCancelled()
     sampler = _Sampler.of(volume)
-    chunk = np.asarray(chunk)
-    R = chunk.size
-    C = np.zeros((R, 3), np.float32)
-    O = np.zeros(R, np.float32)
-    value = np.zeros(R, np.float32)
     sd = np.float32(settings.sample_distance)
-    n = rays.n[chunk]
-    k_first = np.zeros(R, np.int64)
-    k_last = n.astype(np.int64).copy()
     method = METHOD_IDS[settings.method]
     fused = method == 0 and not settings.preintegrating and min(sampler.strides) >= 0
     # the fused kernel finds each ray's span inside the occupied box itself
@@ -745,18 +804,12 @@ def _run(volume, tf, rays, settings, chunk, skip, stop):
         box_hi = np.asarray(skip.box[1], np.float64) + 1e-3
     else:
         box_lo = box_hi = np.zeros(3)
-    if skip is not None and not use_box:
-        k_first, k_last = _occupied_span(skip, rays, chunk, sd, k_last)
     if skip is not None:
-        dist = skip.flat_distance.astype(np.int64)
-        mshape = skip.cells.shape
-        msize = int(skip.size)
+        skip_args = (True, skip.flat_distance.astype(np.int64), *skip.cells.shape,
+                     int(skip.size))
     else:
-        dist = np.zeros(1, np.int64)
-        mshape = (1, 1, 1)
-        msize = 8
-    preint = settings.preintegrating
-    if preint:
+        skip_args = (False, np.zeros(1, np.int64), 1, 1, 1, 8)
+    if settings.preintegrating:
         from .preintegration import table_for
         table = table_for(tf, settings.sample_distance, settings.reference_distance)
         ptable, psize, plength, substeps = table._flat, table.size, table._length32, table.substeps
@@ -764,46 +817,18 @@ def _run(volume, tf, rays, settings, chunk, skip, stop):
         ptable, psize, plength, substeps = np.zeros((4, 4), np.float32), 2, np.float32(0), 1
     keys64 = np.array([r[0] for r in tf.rows], np.float64)
     cols64 = np.array([r[1] for r in tf.rows], np.float64)
-    base = np.ascontiguousarray(np.stack(tf._base, axis=1))
-    delta = np.ascontiguousarray(np.stack(tf._delta, axis=1))
-    strides = sampler.strides
-    shape = sampler.shape
-    from .compositing import cutoff_threshold, opacity_table
-    cutoff_tol = cutoff_threshold(settings)
-    if fused:
-        _accumulate(sampler.flat, strides[0], strides[1], strides[2], shape[0], shape[1],
-                    shape[2], sampler.low, sampler.span, bool(sampler.low != 0.0),
-                    bool(sampler.span != 1.0), tf.keys, tf._w_scale, base, delta, rays.entry,
-                    rays.step, rays.n, rays.length, rays.offset, chunk.astype(np.int64),
-                    k_first.astype(np.int64), k_last.astype(np.int64), sd, cutoff_tol,
-                    bool(settings.opacity_correction), np.float32(settings.reference_distance),
-                    skip is not None, dist, mshape[0], mshape[1], mshape[2], msize,
-                    opacity_table(tf, sd, settings.reference_distance), use_box, box_lo,
-                    box_hi, C, O)
-    else:
-        _march(sampler.flat, strides[0], strides[1], strides[2], shape[0], shape[1], shape[2],
-               sampler.low, sampler.span, bool(sampler.low != 0.0), bool(sampler.span != 1.0),
-               tf.keys, tf._w_scale, base, delta, rays.entry, rays.step, rays.n, rays.length,
-               rays.offset, chunk.astype(np.int64), k_first.astype(np.int64),
-               k_last.astype(np.int64), method, sd,
-               cutoff_tol,
-               np.float32(settings.density_matching_value), bool(settings.opacity_correction),
-               np.float32(settings.reference_distance), skip is not None, dist,
-               mshape[0], mshape[1], mshape[2], msize, preint, ptable, psize,
-               np.float32(plength), keys64, cols64, int(substeps),
-               float(settings.reference_distance),
-               opacity_table(tf, sd, settings.reference_distance), C, O, value)
-    if method in (1, 2):
-        rgba = tf.premultiplied(value)
-        C, O = rgba[:, :3].copy(), rgba[:, 3].copy()
-    elif method == 3:
-        hit_c = tf.premultiplied(np.float32(settings.density_matching_value))
-        miss_c = tf.premultiplied(np.float32(0.0))
-        rgba = np.where((value > 0)[:, None], hit_c, miss_c).astype(np.float32)
-        C, O = rgba[:, :3].copy(), rgba[:, 3].copy()
-    # rays without samples (a zero-length chord) keep the background
-    empty = n == 0
-    if empty.any():
-        C[empty] = 0.0
-        O[empty] = 0.0
-    return C, O, value
+    st, sh = sampler.strides, sampler.shape
+    Y = np.float32(settings.density_matching_value)
+    return dict(
+        volume=(sampler.flat, st[0], st[1], st[2], sh[0], sh[1], sh[2], sampler.low,
+                sampler.span, bool(sampler.low != 0.0), bool(sampler.span != 1.0)),
+        table=(tf.keys, tf._w_scale, np.ascontiguousarray(np.stack(tf._base, axis=1)),
+               np.ascontiguousarray(np.stack(tf._delta, axis=1))),
+        sd=sd, method=method, fused=fused, use_box=use_box, box_lo=box_lo, box_hi=box_hi,
+        cutoff=cutoff_threshold(settings), Y=Y,
+        correction=bool(settings.opacity_correction),
+        ref=np.float32(settings.reference_distance), skip=skip_args,
+        preint=(settings.preintegrating, ptable, psize, np.float32(plength), keys64, cols64,
+                int(substeps), float(settings.reference_distance)),
+        otable=opacity_table(tf, sd, settings.reference_distance),
+        hit_c=tf.premultiplied(Y), miss_c=tf.premultiplied(np.float32(0.0)))

@@ -578,8 +578,10 @@ def render(volume, tf, camera, settings=None, progress=None, cancel=None, thread
         rays = _Rays.allocate(N)
         chunks = [np.arange(i, min(i + _CHUNK_RAYS, N)) for i in range(0, N, _CHUNK_RAYS)]
 
+        camera_rays = _numba.CameraRays(camera, s, volume, settings)
+
         def prepare(chunk):
-            _numba.camera_rays(camera, s, volume, settings, rays, chunk[0], chunk[-1] + 1)
+            camera_rays.fill(rays, chunk[0], chunk[-1] + 1)
 
         rgba = _cast(volume, tf, rays, chunks, settings, kernel, progress, cancel, threads,
                      prepare)
