@@ -177,9 +177,8 @@ def corrected_opacity(tf, alpha, lo, w, lengths, settings):
         v = pairs.take(t0)
         o = v.imag * gf
         o += v.real
-        direct = (lengths != sd)
-        direct |= alpha >= 1.0
-        direct = np.flatnonzero(direct.ravel())
+        # (a table exists only where alpha stays below 1)
+        direct = np.flatnonzero((lengths != sd).ravel())
     else:
         o = np.empty(alpha.shape)
         direct = np.arange(alpha.size)
@@ -224,7 +223,7 @@ def opacity_table(tf, sd, reference_distance):
     a0 = tf.colors[:, 3].astype(np.float64)
     da = np.array(tf._delta[3], np.float64)
     a_max = np.maximum(a0, a0 + da)
-    if np.any(a_max >= 1.0):
+    if np.any(a_max >= 1.0 - 1e-6):    # (so float32 rounding never brings alpha to 1)
         curv = np.inf
     else:
         curv = float(np.max(da ** 2 * r * abs(1.0 - r) * (1.0 - a_max) ** min(r - 2.0, 0.0)))
