@@ -157,15 +157,9 @@ if _AVAILABLE:  # pragma: no branch
         return -math.expm1(math.log1p(-np.float64(alpha)) * np.float64(seg / ref))
 
     @njit(**_inline)
-    def _rgba64(keys64, cols64, d, out):
-        # = preintegration._rgba64 for one density
+    def _rgba64_in(keys64, cols64, d, i, out):
+        # = preintegration._rgba64_in for one density on the line of interval i
         K = keys64.shape[0]
-        i = -1
-        for q in range(K):
-            if keys64[q] <= d:
-                i = q
-        if i < 0:
-            i = 0
         j = min(i + 1, K - 1)
         dk = keys64[j] - keys64[i]
         w = 0.0
@@ -175,30 +169,76 @@ if _AVAILABLE:  # pragma: no branch
         for c in range(4):
             out[c] = cols64[i, c] + w * (cols64[j, c] - cols64[i, c])
 
+    @njit(**_inline)
+    def _mean_depth(a0, a1):
+        # = preintegration._mean_depth
+        if abs(a1 - a0) < 1e-6:
+            m = (a0 + a1) / 2.0
+            return np.inf if m >= 1.0 else -math.log1p(-m)
+        F0 = ((1.0 - a0) * math.log1p(-a0) if a0 < 1.0 else 0.0) + a0
+        F1 = ((1.0 - a1) * math.log1p(-a1) if a1 < 1.0 else 0.0) + a1
+        return (F1 - F0) / (a1 - a0)
+
+    @njit(**_inline)
+    def _grid_coordinate(d, breaks, starts, scales, n1):
+        # = PreintegrationTable.coordinates for one density
+        i = 0
+        for q in range(1, breaks.shape[0] - 1):
+            if d >= breaks[q]:
+                i += 1
+        p = (d - breaks[i]) * scales[i] + starts[i]
+        return min(max(p, np.float32(0.0)), n1)
+
     @njit(**_opts)
     def _segment_direct(keys64, cols64, front, back, length, ref, substeps, E):
-        # = preintegration.segment_integrals for one segment; returns tau
-        rgba = np.empty(4)
-        T = 1.0
+        # = preintegration.segment_integrals for one segment (cut as preintegration._cuts);
+        # returns tau
+        c0 = np.empty(4)
+        c1 = np.empty(4)
+        num = np.empty(3)
+        gauss_u = (0.5 - 0.5 * math.sqrt(0.6), 0.5, 0.5 + 0.5 * math.sqrt(0.6))
+        gauss_w = (5.0 / 18.0, 8.0 / 18.0, 5.0 / 18.0)
+        K = keys64.shape[0]
+        cuts = np.empty(substeps + 1 + K)
+        for m in range(substeps + 1):
+            cuts[m] = m / substeps
+        span = back - front
+        for q in range(K):
+            c = (keys64[q] - front) / span if span != 0.0 else np.nan
+            cuts[substeps + 1 + q] = min(max(c, 0.0), 1.0) if np.isfinite(c) else 0.0
+        cuts.sort()
         before = 0.0
         E[0] = 0.0
         E[1] = 0.0
         E[2] = 0.0
-        h = length / (substeps * ref)
-        for m in range(substeps):
-            x = (m + 0.5) / substeps
-            d = front + (back - front) * x
-            d = min(max(d, 0.0), 1.0)
-            _rgba64(keys64, cols64, d, rgba)
-            a = min(rgba[3], 1.0)
-            if a >= 1.0:
-                t = np.inf
-            else:
-                t = -math.log1p(-a) * h
+        scale = length / ref
+        for m in range(cuts.shape[0] - 1):
+            dx = cuts[m + 1] - cuts[m]
+            if dx == 0.0:
+                continue
+            mid = min(max(front + span * ((cuts[m + 1] + cuts[m]) / 2.0), 0.0), 1.0)
+            i = -1
+            for q in range(K):
+                if keys64[q] <= mid:
+                    i = q
+            i = max(i, 0)
+            _rgba64_in(keys64, cols64, min(max(front + span * cuts[m], 0.0), 1.0), i, c0)
+            _rgba64_in(keys64, cols64, min(max(front + span * cuts[m + 1], 0.0), 1.0), i, c1)
+            t = _mean_depth(min(c0[3], 1.0), min(c1[3], 1.0)) * (dx * scale)
             o = -math.expm1(-t)
             T = math.exp(-before)
+            # = preintegration._emitted_colour: RGB weighted by -ln(1 - a), 3-point Gauss
+            den = 0.0
+            for g in range(3):
+                u = gauss_u[g]
+                a = min(c0[3] + u * (c1[3] - c0[3]), 1.0)
+                sg = min(gauss_w[g] * (np.inf if a >= 1.0 else -math.log1p(-a)), 1e300)
+                den += sg
+                for c in range(3):
+                    num[c] = (num[c] if g else 0.0) + sg * (c0[c] + u * (c1[c] - c0[c]))
             for c in range(3):
-                E[c] += T * o * rgba[c]
+                col = num[c] / den if den > 0 else (c0[c] + c1[c]) / 2.0
+                E[c] += T * o * col
             before += t
         return before
 
@@ -253,7 +293,8 @@ if _AVAILABLE:  # pragma: no branch
                keys, wsc, base, delta, entry, step, n_all, length_all, offset_all,
                rows, k_first, k_last, method, sd, cutoff_tol, Y, correction, ref,
                use_skip, dist, mshape0, mshape1, mshape2, msize,
-               preint, ptable, psize, plength, keys64, cols64, substeps, ref64, otable,
+               preint, ptable, psize, pbreaks, pstarts, pscales, plength, keys64, cols64,
+               substeps, ref64, otable,
                C_out, O_out, value_out):
         ot = otable.ravel()
         M = otable.shape[1] - 1
@@ -315,10 +356,8 @@ if _AVAILABLE:  # pragma: no branch
                         tau = min(tau, 80.0)
                         e0, e1, e2 = E[0], E[1], E[2]
                     else:
-                        pf = d_front * n1
-                        pb = d * n1
-                        pf = min(max(pf, np.float32(0.0)), n1)
-                        pb = min(max(pb, np.float32(0.0)), n1)
+                        pf = _grid_coordinate(d_front, pbreaks, pstarts, pscales, n1)
+                        pb = _grid_coordinate(d, pbreaks, pstarts, pscales, n1)
                         i0 = min(int(pf), psize - 2)
                         j0 = min(int(pb), psize - 2)
                         wf = pf - np.float32(i0)
@@ -812,9 +851,12 @@ def _arguments(volume, tf, settings, skip):
     if settings.preintegrating:
         from .preintegration import table_for
         table = table_for(tf, settings.sample_distance, settings.reference_distance)
-        ptable, psize, plength, substeps = table._flat, table.size, table._length32, table.substeps
+        grid = (table._flat, table.size, table.breaks, table.starts, table.scales)
+        plength, substeps = table._length32, table.substeps
     else:
-        ptable, psize, plength, substeps = np.zeros((4, 4), np.float32), 2, np.float32(0), 1
+        grid = (np.zeros((4, 4), np.float32), 2, np.float32([0, 1]), np.zeros(1, np.float32),
+                np.ones(1, np.float32))
+        plength, substeps = np.float32(0), 1
     keys64 = np.array([r[0] for r in tf.rows], np.float64)
     cols64 = np.array([r[1] for r in tf.rows], np.float64)
     st, sh = sampler.strides, sampler.shape
@@ -828,7 +870,7 @@ def _arguments(volume, tf, settings, skip):
         cutoff=cutoff_threshold(settings), Y=Y,
         correction=bool(settings.opacity_correction),
         ref=np.float32(settings.reference_distance), skip=skip_args,
-        preint=(settings.preintegrating, ptable, psize, np.float32(plength), keys64, cols64,
+        preint=(settings.preintegrating, *grid, np.float32(plength), keys64, cols64,
                 int(substeps), float(settings.reference_distance)),
         otable=opacity_table(tf, sd, settings.reference_distance),
         hit_c=tf.premultiplied(Y), miss_c=tf.premultiplied(np.float32(0.0)))

@@ -8,15 +8,22 @@ has, in the emission-absorption model that accumulate with opacity correction co
 - premultiplied colour ``E = int_0^L exp(-int_0^x sigma) sigma(d(x)) rgb(d(x)) dx``.
 
 Both depend only on (d_f, d_b) once L is fixed, so they are tabulated on a grid of
-:data:`TABLE_SIZE` x :data:`TABLE_SIZE` density pairs (densities i / (TABLE_SIZE - 1))
-for L = sample_distance, and looked up with bilinear interpolation of ``tau`` and ``E``.
+:data:`TABLE_SIZE` x :data:`TABLE_SIZE` density pairs for L = sample_distance, and looked up
+with bilinear interpolation of ``tau`` and ``E``. The grid's densities include every key of
+the transfer function, evenly spaced between keys (each interval gets grid steps in proportion
+to its width, at least one): the table has kinks where the front or the back density crosses
+a key, and a grid that puts them between grid points would smear them, an error that does not
+shrink with the sample distance (a narrow peak of the table would be blurred, and a key at
+0.5 limited pre-integration's error to about 3e-4 on marschner_lobb).
 A table is built per (transfer function, sample_distance, reference_distance) and cached
 (:func:`table_for`). A segment of another length (a ray's shorter last segment) is
 integrated directly by the same quadrature.
 
-The quadrature cuts each segment into :data:`SUBSTEPS` equal sub-segments, each with the
-density, opacity and colour at its midpoint, composited exactly (float64); opacity 1 makes
-a sub-segment opaque. Where the table's alpha is 0 on the whole density interval of a
+The quadrature cuts each segment into :data:`SUBSTEPS` equal pieces, and again wherever its
+density crosses a key of the table (where the table has a kink), so that the table's RGBA is
+linear in each piece: a piece's optical depth is then exact (the mean of -ln(1 - a) over a
+linear a has a closed form), its colour is the mean of its ends', and the pieces are
+composited exactly (float64). A piece is opaque only where a = 1 on all of it. Where the table's alpha is 0 on the whole density interval of a
 segment, its entries are exactly 0 (so empty-space skipping changes nothing).
 
 >>> from raycast_core.transfer import TransferFunction
@@ -34,7 +41,7 @@ import numpy as np
 
 __all__ = ["TABLE_SIZE", "SUBSTEPS", "PreintegrationTable", "table_for", "segment_integrals"]
 
-#: Density grid points per axis of a table (uint8 densities k / 255 fall on grid points).
+#: Density grid points per axis of a table.
 TABLE_SIZE = 256
 #: Sub-segments of the quadrature of one segment.
 SUBSTEPS = 32
@@ -49,18 +56,6 @@ def _tf64(tf):
     keys = np.array([r[0] for r in tf.rows], np.float64)
     cols = np.array([r[1] for r in tf.rows], np.float64)
     return keys, cols
-
-
-def _rgba64(keys, cols, d):
-    """The table's RGBA at densities ``d`` (any shape), float64, the design's edge rules."""
-    K = len(keys)
-    i = np.clip(np.searchsorted(keys, d, side="right") - 1, 0, K - 1)
-    j = np.minimum(i + 1, K - 1)
-    dk = keys[j] - keys[i]
-    ramp = dk > 1e-30
-    w = np.where(ramp, (d - keys[i]) / np.where(ramp, dk, 1.0), 0.0)
-    w = np.clip(w, 0.0, 1.0)[..., None]
-    return cols[i] + w * (cols[j] - cols[i])
 
 
 def segment_integrals(tf, front, back, length, reference_distance, substeps=SUBSTEPS):
@@ -85,22 +80,97 @@ def segment_integrals(tf, front, back, length, reference_distance, substeps=SUBS
     K = f.size
     E = np.zeros((K, 3))
     tau = np.zeros(K)
-    x = (np.arange(substeps) + 0.5) / substeps
-    chunk = max(1, (1 << 20) // substeps)
+    even = np.arange(substeps + 1) / substeps
+    chunk = max(1, (1 << 19) // (substeps + keys.size))
     for s in range(0, K, chunk):
         sl = slice(s, s + chunk)
-        d = f[sl, None] + (b[sl] - f[sl])[:, None] * x[None, :]
-        rgba = _rgba64(keys, cols, np.clip(d, 0.0, 1.0))
-        a = rgba[..., 3]
-        with np.errstate(divide="ignore"):
-            t = -np.log1p(-np.minimum(a, 1.0)) * (L[sl] / (substeps * reference_distance))[:, None]
+        fs, span = f[sl, None], (b[sl] - f[sl])[:, None]
+        cuts = _cuts(f[sl], b[sl], keys, even)
+        dx = np.diff(cuts, axis=1)
+        # each piece lies inside one interval of the table (the one of its midpoint), where
+        # RGBA is linear in the density: evaluate that line at the piece's two ends
+        mid = np.clip(fs + span * ((cuts[:, 1:] + cuts[:, :-1]) / 2.0), 0.0, 1.0)
+        i = np.clip(np.searchsorted(keys, mid, side="right") - 1, 0, keys.size - 1)
+        line = _Lines(keys, cols, i)
+        d0 = np.clip(fs + span * cuts[:, :-1], 0.0, 1.0)
+        d1 = np.clip(fs + span * cuts[:, 1:], 0.0, 1.0)
+        a0, a1 = [np.minimum(line.channel(3, d), 1.0) for d in (d0, d1)]
+        t = _mean_depth(a0, a1)
+        with np.errstate(invalid="ignore"):
+            t *= dx * (L[sl] / reference_distance)[:, None]
+        t[dx == 0] = 0.0               # (an empty piece, also where it is opaque)
         o = -np.expm1(-t)
         before = np.zeros_like(t)
         np.cumsum(t[:, :-1], axis=1, out=before[:, 1:])
         T = np.exp(-before)
-        E[sl] = np.einsum("km,kmc->kc", T * o, rgba[..., :3])
+        # the colour at the piece's extinction-weighted mean position (RGB is linear there)
+        d_emit = d0 + _emission_weight(a0, a1) * (d1 - d0)
+        w = T * o
+        for c in range(3):
+            E[sl, c] = np.einsum("km,km->k", w, line.channel(c, d_emit))
         tau[sl] = before[:, -1] + t[:, -1]
     return E, tau
+
+
+def _cuts(f, b, keys, even):
+    """Where the quadrature cuts segments from density f to b (each (P,)): the even cuts
+    ``even`` of [0, 1] and the points where the density crosses a key (where the table has a
+    kink), in order along the segment: (P, len(even) + K)."""
+    with np.errstate(divide="ignore", invalid="ignore"):
+        cross = (keys[None, :] - f[:, None]) / (b - f)[:, None]
+    cross = np.where(np.isfinite(cross), np.clip(cross, 0.0, 1.0), 0.0)
+    return np.sort(np.concatenate([np.broadcast_to(even, (f.size, even.size)), cross], axis=1),
+                   axis=1)
+
+
+class _Lines:
+    """The table's channels on the line of interval ``i`` (any shape) of each density, so a
+    step at a key gives each side its own limit (the design's edge rules otherwise)."""
+
+    def __init__(self, keys, cols, i):
+        j = np.minimum(np.arange(keys.size) + 1, keys.size - 1)
+        dk = keys[j] - keys
+        ramp = dk > 1e-30
+        inv = np.where(ramp, 1.0 / np.where(ramp, dk, 1.0), 0.0)
+        self.k0, self.inv = keys.take(i), inv.take(i)
+        self.base, self.step, self.i = cols, cols[j] - cols, i
+
+    def channel(self, c, d):
+        w = np.clip((d - self.k0) * self.inv, 0.0, 1.0)
+        return self.base[:, c].take(self.i) + w * self.step[:, c].take(self.i)
+
+
+# 3-point Gauss-Legendre on [0, 1]
+_GAUSS_U = np.array([0.5 - 0.5 * np.sqrt(0.6), 0.5, 0.5 + 0.5 * np.sqrt(0.6)])
+_GAUSS_W = np.array([5.0, 8.0, 5.0]) / 18.0
+
+
+def _emission_weight(a0, a1):
+    """Where along a piece (0: its start, 1: its end) its colour is taken: the mean position
+    weighted by -ln(1 - a), for a linear from a0 to a1 (3-point Gauss-Legendre). RGB is
+    linear along the piece, so this is its colour weighted by the extinction."""
+    num = 0.0
+    den = 0.0
+    for u, w in zip(_GAUSS_U, _GAUSS_W):
+        a = np.minimum(a0 + u * (a1 - a0), 1.0)
+        with np.errstate(divide="ignore"):
+            s = np.minimum(w * -np.log1p(-a), 1e300)
+        num = num + s * u
+        den = den + s
+    with np.errstate(invalid="ignore", divide="ignore"):
+        return np.where(den > 0, num / den, 0.5)
+
+
+def _mean_depth(a0, a1):
+    """Mean of -ln(1 - a) over an opacity a linear from a0 to a1 (exact: the antiderivative
+    is (1 - a) ln(1 - a) + a); inf only where both are 1."""
+    with np.errstate(divide="ignore", invalid="ignore"):
+        def F(a):
+            return np.where(a < 1.0, (1.0 - a) * np.log1p(-a), 0.0) + a
+        exact = (F(a1) - F(a0)) / (a1 - a0)
+        close = np.abs(a1 - a0) < 1e-6
+        mid = -np.log1p(-(a0 + a1) / 2.0)
+    return np.where(close, mid, exact)
 
 
 class PreintegrationTable:
@@ -122,7 +192,8 @@ class PreintegrationTable:
         self.reference_distance = float(reference_distance)
         self.size = int(size)
         self.substeps = int(substeps)
-        g = np.linspace(0.0, 1.0, self.size)
+        self.breaks, self.starts, self.scales, self.nodes = _grid(tf, self.size)
+        g = self.nodes
         fi, bi = np.meshgrid(g, g, indexing="ij")
         E, tau = segment_integrals(tf, fi.ravel(), bi.ravel(), self.length,
                                    self.reference_distance, self.substeps)
@@ -133,14 +204,22 @@ class PreintegrationTable:
             np.concatenate([self.E, self.tau[..., None]], axis=-1).reshape(-1, 4))
         self._length32 = np.float32(self.length)
 
+    def coordinates(self, densities):
+        """Continuous grid coordinates (float32, in [0, size - 1]) of densities: grid point
+        k sits at ``nodes[k]``, linear in between. (``_numba._grid_coordinate`` repeats it.)"""
+        d = np.asarray(densities, np.float32)
+        i = np.searchsorted(self.breaks[1:-1], d, side="right")
+        p = d - self.breaks.take(i)
+        p *= self.scales.take(i)
+        p += self.starts.take(i)
+        return np.clip(p, 0.0, np.float32(self.size - 1), out=p)
+
     def lookup(self, front, back):
         """Bilinear lookup: (E (3 arrays), tau) for densities ``front``, ``back`` (float32)."""
-        n1 = np.float32(self.size - 1)
         shape = np.shape(front)
         idx, w = [], []
         for v in (front, back):
-            p = np.asarray(v, np.float32).reshape(-1) * n1
-            np.clip(p, 0.0, n1, out=p)
+            p = self.coordinates(np.asarray(v, np.float32).reshape(-1))
             i0 = np.minimum(p.astype(np.intp), self.size - 2)
             p -= i0
             idx.append(i0)
@@ -180,7 +259,7 @@ class PreintegrationTable:
 
     def clear_index_runs(self):
         """Grid index intervals on which the table's alpha is 0: list of (first, last)."""
-        g = np.linspace(0.0, 1.0, self.size).astype(np.float32)
+        g = self.nodes.astype(np.float32)
         zero_at = self.tf.max_opacity_between(g, g) <= 0
         zero_between = self.tf.max_opacity_between(g[:-1], g[1:]) <= 0
         runs, start = [], None
@@ -194,6 +273,34 @@ class PreintegrationTable:
         if start is not None:
             runs.append((start, self.size - 1))
         return runs
+
+
+def _grid(tf, size):
+    """The table's density grid: ``size`` points from 0 to 1 that include the keys in (0, 1),
+    evenly spaced between them, each interval between keys with grid steps in proportion to
+    its width (at least one). Returns breaks (float32, the keys with 0 and 1), starts
+    (float32, the grid index of each break but the last), scales (float32, grid steps per
+    unit of density in each interval) and nodes (float64, the grid's densities)."""
+    inner = np.unique(np.asarray(tf.keys, np.float32))
+    inner = inner[(inner > 0.0) & (inner < 1.0)]
+    if inner.size > size - 2:
+        inner = inner[:0]            # more keys than grid steps: an even grid
+    breaks = np.concatenate([[0.0], inner, [1.0]]).astype(np.float32)
+    widths = np.diff(breaks.astype(np.float64))
+    steps = size - 1
+    # (largest remainders)
+    share = widths / widths.sum() * (steps - widths.size)
+    cells = 1 + np.floor(share).astype(np.int64)
+    extra = steps - int(cells.sum())
+    if extra > 0:
+        cells[np.argsort(-(share - np.floor(share)), kind="stable")[:extra]] += 1
+    first = np.concatenate([[0], np.cumsum(cells)[:-1]])
+    nodes = np.concatenate([breaks[i] + (np.arange(c) / c) * widths[i]
+                            for i, c in enumerate(cells)] + [[1.0]])
+    # exactly the keys (float32) at their grid points
+    nodes[first] = breaks[:-1]
+    scales = (cells / widths).astype(np.float32)
+    return breaks, first.astype(np.float32), scales, nodes
 
 
 def table_for(tf, sample_distance, reference_distance):

@@ -227,9 +227,8 @@ def _preintegrated_occupancy(tf, settings, lo, hi):
     (alpha 0 on the whole run) that holds the most cells."""
     from .preintegration import table_for
     table = table_for(tf, settings.sample_distance, settings.reference_distance)
-    n1 = table.size - 1
-    i_lo = np.clip(np.floor(np.clip(lo, 0, 1) * n1), 0, n1).astype(np.intp)
-    i_hi = np.clip(np.ceil(np.clip(hi, 0, 1) * n1), 0, n1).astype(np.intp)
+    i_lo = np.floor(table.coordinates(np.clip(lo, 0, 1))).astype(np.intp)
+    i_hi = np.ceil(table.coordinates(np.clip(hi, 0, 1))).astype(np.intp)
     best, best_count = None, 0
     for a, b in table.clear_index_runs():
         inside = (i_lo >= a) & (i_hi <= b)

@@ -210,20 +210,42 @@ def test_preintegrated_render_agrees_with_cast_ray(ert):
 
 def test_preintegration_beats_plain_sampling_on_a_narrow_peak():
     # a spike 0.02 wide in density along a ramp: plain samples step over it; pre-integrated
-    # segments integrate it whatever their length
+    # segments integrate it whatever their length (with the table's grid between its keys
+    # and even pieces in its quadrature, the error was 5e-3 to 9e-3 here)
     vol = ramp_volume(32)
     tf = rc.TransferFunction([(0.0, (0, 0, 0, 0)), (0.49, (0, 0, 0, 0)), (0.5, (1, 0.5, 0, 0.9)),
                               (0.51, (0, 0, 0, 0)), (1.0, (0, 0, 0, 0))])
     o, d = np.array([-3.0, 0.01, 0.02]), np.array([1.0, 0.0, 0.0])
     exact = ref.exact_accumulate(vol, tf, o, d, rc.Settings(opacity_cutoff=1.0))
     want = np.r_[exact.color, exact.opacity]
+    errors = []
     for sd in (0.2, 0.1, 0.05):
         plain = rc.cast_ray(vol, tf, o, d, rc.Settings(sample_distance=sd, opacity_cutoff=1.0))
         p = rc.cast_ray(vol, tf, o, d, rc.Settings(sample_distance=sd, opacity_cutoff=1.0,
                                                    preintegrated=True))
         e_plain = np.abs(plain.color - want).max()
-        e_pre = np.abs(p.color - want).max()
-        assert e_pre < 1e-2 and e_pre < 0.05 * e_plain, (sd, e_plain, e_pre)
+        errors.append(np.abs(p.color - want).max())
+        assert errors[-1] < 1e-3 and errors[-1] < 0.005 * e_plain, (sd, e_plain, errors[-1])
+
+
+def test_the_table_grid_holds_every_key_evenly_spaced_between_keys():
+    tf = rc.TransferFunction([(0.0, (0, 0, 0, 0)), (0.2, (1, 0, 0, 0.5)),
+                              (0.556, (0, 1, 0, 0.2)), (0.556, (0, 0, 1, 0.9)),
+                              (0.5563, (0, 0, 1, 0)), (1.0, (1, 1, 1, 0.1))])
+    t = pre.table_for(tf, 0.05, 0.1)
+    g = t.nodes
+    assert g.size == pre.TABLE_SIZE and g[0] == 0.0 and g[-1] == 1.0 and np.all(np.diff(g) > 0)
+    keys = np.unique(tf.keys[(tf.keys > 0) & (tf.keys < 1)])
+    assert keys.size == 3    # (the repeated key: as the table stores it)
+    at = [int(np.flatnonzero(g == k)[0]) for k in keys]
+    # even steps inside each interval, as many as its width asks (the 3e-4 one: one step)
+    assert at[2] - at[1] == 1
+    for lo, hi in zip([0] + at, at + [g.size - 1]):
+        np.testing.assert_allclose(np.diff(g[lo:hi + 1]), (g[hi] - g[lo]) / (hi - lo), rtol=1e-9)
+    assert abs(at[0] / 255 - 0.2) < 2 / 255
+    # coordinates: the keys land on their grid points, and in between linearly
+    np.testing.assert_allclose(t.coordinates(np.r_[keys, 1.0]), at + [255], atol=1e-3)
+    np.testing.assert_allclose(t.coordinates(np.float32([0.1])), [at[0] / 2], atol=1e-3)
 
 
 def test_preintegration_converges_to_the_reference():
@@ -389,3 +411,18 @@ def test_jitter_seed_changes_the_noise_not_the_picture():
     rmse = lambda x: float(np.sqrt(np.mean((x - want) ** 2)))  # noqa: E731
     assert rmse(mean) < rmse(a[..., :3])
     assert math.isfinite(rmse(plain))
+
+
+def test_segment_integrals_cut_at_the_keys_so_a_narrow_peak_is_integrated():
+    # a peak 0.004 wide crossed by a segment from density 0 to 1: 32 even pieces would put
+    # one midpoint near it at best; pieces cut at its keys integrate it to the quadrature's
+    # smooth error. Reference: 200,000 even pieces.
+    tf = rc.TransferFunction([(0.0, (0, 0, 0, 0)), (0.4013, (1, 0.2, 0, 0)),
+                              (0.4033, (1, 0.8, 0.1, 0.9)), (0.4053, (0, 0, 1, 0)),
+                              (1.0, (0, 0, 1, 0))])
+    E, tau = pre.segment_integrals(tf, [0.0, 1.0], [1.0, 0.0], 0.05, 0.1)
+    Eb, taub = pre.segment_integrals(tf, [0.0, 1.0], [1.0, 0.0], 0.05, 0.1, substeps=200000)
+    np.testing.assert_allclose(tau, taub, rtol=1e-4)
+    np.testing.assert_allclose(E, Eb, atol=1e-5)
+    # front to back and back to front cross the same medium
+    assert tau[0] == pytest.approx(tau[1], rel=1e-12)
