@@ -14,7 +14,10 @@ the NumPy path. :func:`camera_rays` makes a chunk's camera rays in the worker th
 bit those of ``Camera.pixel_rays`` and ``render._Rays``), so no single-threaded set-up runs
 before the kernels.
 
-Accumulate without pre-integration (the common case) has its own kernel, :func:`_accumulate`:
+Average and maximum have their own kernel, :func:`_reduce` (the densities in blocks, as
+below, summed by length or maximised); first and pre-integrated accumulate use
+:func:`_march`. Accumulate without pre-integration (the common case) has its own kernel,
+:func:`_accumulate`:
 blocks of samples per ray taken in short dependency-free loops (positions, densities, table
 lookups) before one compositing loop, samples of zero alpha composited as o = 0 (no change),
 jumps over empty macrocells from each block's start, each ray's span inside the occupied box
@@ -477,6 +480,112 @@ if _AVAILABLE:  # pragma: no branch
         stop = min(n, np.int64(math.ceil(t_hi / d64) + 1))
         return k, stop
 
+    @njit(**_inline)
+    def _geometry(nx, ny, nz, sx, sy, sz):
+        # the volume's constants for _block_densities: the largest point and cell index per
+        # axis, element strides, and the unsigned offsets of the 7 other corners (the strides
+        # are non-negative, see _arguments: unsigned indices need no wraparound code)
+        dx = np.uint64(sx if nx > 1 else 0)
+        dy = np.uint64(sy if ny > 1 else 0)
+        dz = np.uint64(sz if nz > 1 else 0)
+        return (np.float32(nx - 1), np.float32(ny - 1), np.float32(nz - 1),
+                max(nx - 2, 0), max(ny - 2, 0), max(nz - 2, 0), sx, sy, sz,
+                dx, dy, dz, dx + dy, dx + dz, dy + dz, dx + dy + dz)
+
+    @njit(**_inline)
+    def _block_densities(flat, geo, k, nb, n, off, sd, s_last, ex, ey, ez, qx, qy, qz, low,
+                         span, fxs, fys, fzs, bs, dens):
+        # densities of samples k .. k + nb - 1 of one ray into dens[:nb], as
+        # sampling._Sampler.at: two loops without branches or carried dependencies
+        # (positions, cells and fractions; the 8 corners and the trilinear lerps), so the
+        # samples of a block overlap in the core instead of waiting on one chain per sample
+        xmax, ymax, zmax, ixmax, iymax, izmax, sx, sy, sz, dx, dy, dz, dxy, dxz, dyz, dxyz = geo
+        half = np.float32(0.5)
+        zero = np.float32(0.0)
+        one = np.float32(1.0)
+        for j in range(nb):
+            kk = k + j
+            s = (np.float32(kk) + off) * sd
+            s = s_last if kk == n - 1 else s
+            px = min(max(ex + s * qx - half, zero), xmax)
+            py = min(max(ey + s * qy - half, zero), ymax)
+            pz = min(max(ez + s * qz - half, zero), zmax)
+            ix = min(np.int64(px), ixmax)
+            iy = min(np.int64(py), iymax)
+            iz = min(np.int64(pz), izmax)
+            fxs[j] = px - np.float32(ix)
+            fys[j] = py - np.float32(iy)
+            fzs[j] = pz - np.float32(iz)
+            bs[j] = np.uint64(ix * sx + iy * sy + iz * sz)
+        for j in range(nb):
+            b0 = bs[j]
+            fx = fxs[j]
+            fy = fys[j]
+            fz = fzs[j]
+            v000 = np.float32(flat[b0])
+            v100 = np.float32(flat[b0 + dx])
+            v010 = np.float32(flat[b0 + dy])
+            v110 = np.float32(flat[b0 + dxy])
+            v001 = np.float32(flat[b0 + dz])
+            v101 = np.float32(flat[b0 + dxz])
+            v011 = np.float32(flat[b0 + dyz])
+            v111 = np.float32(flat[b0 + dxyz])
+            c00 = (v100 - v000) * fx + v000
+            c10 = (v110 - v010) * fx + v010
+            c01 = (v101 - v001) * fx + v001
+            c11 = (v111 - v011) * fx + v011
+            c00 = c00 + (c10 - c00) * fy
+            c01 = c01 + (c11 - c01) * fy
+            d = c00 + (c01 - c00) * fz
+            # always scaled: x - 0 and x / 1 are exact, and no branch in the loop
+            d = (d - low) / span
+            dens[j] = min(max(d, zero), one)
+
+    @njit(nogil=True, cache=True, fastmath=False, error_model="numpy", boundscheck=False)
+    def _reduce(flat, sx, sy, sz, nx, ny, nz, low, span, scale_low, scale_span, entry, step,
+                n_all, length_all, offset_all, rows, k_first, k_last, sd, method, value_out):
+        # average (method 1) and maximum (2): the densities of _march in blocks
+        # (_block_densities), summed by the length each stands for, or their maximum
+        B = _BLOCK
+        geo = _geometry(nx, ny, nz, sx, sy, sz)
+        dens = np.empty(B, np.float32)
+        fxs = np.empty(B, np.float32)
+        fys = np.empty(B, np.float32)
+        fzs = np.empty(B, np.float32)
+        bs = np.empty(B, np.uint64)
+        for i in range(rows.shape[0]):
+            r = rows[i]
+            n = n_all[r]
+            L = length_all[r]
+            off = offset_all[r]
+            ex, ey, ez = entry[r, 0], entry[r, 1], entry[r, 2]
+            qx, qy, qz = step[r, 0], step[r, 1], step[r, 2]
+            k = k_first[i]
+            stop = k_last[i]
+            last_start = (n - 1) * np.float64(sd)
+            s_last = np.float32(last_start + np.float64(off) * (L - last_start))
+            seg_last = np.float32(L - last_start)
+            total = 0.0
+            covered = 0.0
+            peak = np.float32(0.0)
+            while k < stop:
+                nb = min(B, stop - k)
+                _block_densities(flat, geo, k, nb, n, off, sd, s_last, ex, ey, ez, qx, qy, qz,
+                                 low, span, fxs, fys, fzs, bs, dens)
+                if method == 1:
+                    for j in range(nb):
+                        seg = seg_last if k + j == n - 1 else sd
+                        total += np.float64(seg) * np.float64(dens[j])
+                        covered += np.float64(seg)
+                else:
+                    for j in range(nb):
+                        peak = max(peak, dens[j])
+                k += nb
+            if method == 1:
+                value_out[i] = np.float32(total / covered) if covered > 0 else np.float32(0.0)
+            else:
+                value_out[i] = peak
+
     @njit(nogil=True, cache=True, fastmath=False, error_model="numpy",
           boundscheck=False)
     def _accumulate(flat, sx, sy, sz, nx, ny, nz, low, span, scale_low, scale_span,
@@ -499,27 +608,9 @@ if _AVAILABLE:  # pragma: no branch
         # each table interval (empty: compute it). Element offsets are unsigned (the
         # strides are non-negative, see _arguments): no wraparound code.
         B = _BLOCK
-        half = np.float32(0.5)
         zero = np.float32(0.0)
         one = np.float32(1.0)
-        xmax = np.float32(nx - 1)
-        ymax = np.float32(ny - 1)
-        zmax = np.float32(nz - 1)
-        # unsigned element offsets: the strides are non-negative (see _arguments), and unsigned
-        # indices need no wraparound
-        usx = np.uint64(sx)
-        usy = np.uint64(sy)
-        usz = np.uint64(sz)
-        dx = np.uint64(sx if nx > 1 else 0)
-        dy = np.uint64(sy if ny > 1 else 0)
-        dz = np.uint64(sz if nz > 1 else 0)
-        ixmax = max(nx - 2, 0)
-        iymax = max(ny - 2, 0)
-        izmax = max(nz - 2, 0)
-        dxy = dx + dy
-        dxz = dx + dz
-        dyz = dy + dz
-        dxyz = dx + dy + dz
+        geo = _geometry(nx, ny, nz, sx, sy, sz)
         K = keys.shape[0]
         inv = np.float32(1.0 / msize)
         M = otable.shape[1] - 1
@@ -592,46 +683,10 @@ if _AVAILABLE:  # pragma: no branch
                             k = kn
                             continue
                 nb = min(B, stop - k)
-                # 1. positions and trilinear densities (as sampling._Sampler.at): no branch,
-                # no carried dependency, so the samples of a block overlap in the core
-                for j in range(nb):
-                    kk = k + j
-                    s = (np.float32(kk) + off) * sd
-                    s = s_last if kk == n - 1 else s
-                    px = min(max(ex + s * qx - half, zero), xmax)
-                    py = min(max(ey + s * qy - half, zero), ymax)
-                    pz = min(max(ez + s * qz - half, zero), zmax)
-                    ix = min(np.int64(px), ixmax)
-                    iy = min(np.int64(py), iymax)
-                    iz = min(np.int64(pz), izmax)
-                    fxs[j] = px - np.float32(ix)
-                    fys[j] = py - np.float32(iy)
-                    fzs[j] = pz - np.float32(iz)
-                    bs[j] = np.uint64(ix * sx + iy * sy + iz * sz)
-                for j in range(nb):
-                    b0 = bs[j]
-                    fx = fxs[j]
-                    fy = fys[j]
-                    fz = fzs[j]
-                    v000 = np.float32(flat[b0])
-                    v100 = np.float32(flat[b0 + dx])
-                    v010 = np.float32(flat[b0 + dy])
-                    v110 = np.float32(flat[b0 + dxy])
-                    v001 = np.float32(flat[b0 + dz])
-                    v101 = np.float32(flat[b0 + dxz])
-                    v011 = np.float32(flat[b0 + dyz])
-                    v111 = np.float32(flat[b0 + dxyz])
-                    c00 = (v100 - v000) * fx + v000
-                    c10 = (v110 - v010) * fx + v010
-                    c01 = (v101 - v001) * fx + v001
-                    c11 = (v111 - v011) * fx + v011
-                    c00 = c00 + (c10 - c00) * fy
-                    c01 = c01 + (c11 - c01) * fy
-                    d = c00 + (c01 - c00) * fz
-                    # always scaled: x - 0 and x / 1 are exact, and no branch in the loop
-                    d = (d - low) / span
-                    dens[j] = min(max(d, zero), one)
-                    los[j] = 0
+                # 1. positions and trilinear densities (as sampling._Sampler.at)
+                _block_densities(flat, geo, k, nb, n, off, sd, s_last, ex, ey, ez, qx, qy, qz,
+                                 low, span, fxs, fys, fzs, bs, dens)
+                los[:nb] = 0
                 # 2. the table interval of each density, as TransferFunction.channels
                 for q in range(1, K):
                     kq = keys[q]
@@ -802,7 +857,10 @@ class _Kernel:
         if skip is not None and not a["use_box"]:
             k_first, k_last = _occupied_span(skip, rays, chunk, a["sd"], k_last)
         vol = a["volume"]
-        if a["fused"]:
+        if a["reduce"]:
+            _reduce(*vol, rays.entry, rays.step, rays.n, rays.length, rays.offset, chunk,
+                    k_first, k_last, a["sd"], a["method"], value)
+        elif a["fused"]:
             _accumulate(*vol, *a["table"], rays.entry, rays.step, rays.n, rays.length,
                         rays.offset, chunk, k_first, k_last, a["sd"], a["cutoff"],
                         a["correction"], a["ref"], *a["skip"], a["otable"], a["use_box"],
@@ -836,6 +894,7 @@ def _arguments(volume, tf, settings, skip):
     sd = np.float32(settings.sample_distance)
     method = METHOD_IDS[settings.method]
     fused = method == 0 and not settings.preintegrating and min(sampler.strides) >= 0
+    reduce = method in (1, 2) and min(sampler.strides) >= 0
     # the fused kernel finds each ray's span inside the occupied box itself
     use_box = fused and skip is not None and skip.box is not None
     if use_box:
@@ -866,7 +925,7 @@ def _arguments(volume, tf, settings, skip):
                 sampler.span, bool(sampler.low != 0.0), bool(sampler.span != 1.0)),
         table=(tf.keys, tf._w_scale, np.ascontiguousarray(np.stack(tf._base, axis=1)),
                np.ascontiguousarray(np.stack(tf._delta, axis=1))),
-        sd=sd, method=method, fused=fused, use_box=use_box, box_lo=box_lo, box_hi=box_hi,
+        sd=sd, method=method, fused=fused, reduce=reduce, use_box=use_box, box_lo=box_lo, box_hi=box_hi,
         cutoff=cutoff_threshold(settings), Y=Y,
         correction=bool(settings.opacity_correction),
         ref=np.float32(settings.reference_distance), skip=skip_args,
