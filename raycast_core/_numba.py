@@ -307,12 +307,8 @@ if _AVAILABLE:  # pragma: no branch
         E = np.empty(3)
         n1 = np.float32(psize - 1)
         for i in range(rows.shape[0]):
-            r = rows[i]
-            n = n_all[r]
-            L = length_all[r]
-            off = offset_all[r]
-            ex, ey, ez = entry[r, 0], entry[r, 1], entry[r, 2]
-            qx, qy, qz = step[r, 0], step[r, 1], step[r, 2]
+            n, L, off, ex, ey, ez, qx, qy, qz, _, _ = _ray(
+                rows[i], entry, step, n_all, length_all, offset_all, sd)
             k = k_first[i]
             stop = k_last[i]
             T = 1.0
@@ -481,6 +477,24 @@ if _AVAILABLE:  # pragma: no branch
         return k, stop
 
     @njit(**_inline)
+    def _ray(r, entry, step, n_all, length_all, offset_all, sd):
+        # one ray of render._Rays: samples, chord, offset, entry point, step, and the
+        # position and length of its last sample (_Rays.positions, last_length)
+        n = n_all[r]
+        L = length_all[r]
+        off = offset_all[r]
+        last_start = (n - 1) * np.float64(sd)
+        s_last = np.float32(last_start + np.float64(off) * (L - last_start))
+        return (n, L, off, entry[r, 0], entry[r, 1], entry[r, 2], step[r, 0], step[r, 1],
+                step[r, 2], s_last, np.float32(L - last_start))
+
+    @njit(**_inline)
+    def _block_buffers(B):
+        # dens, fxs, fys, fzs, bs of _block_densities
+        return (np.empty(B, np.float32), np.empty(B, np.float32), np.empty(B, np.float32),
+                np.empty(B, np.float32), np.empty(B, np.uint64))
+
+    @njit(**_inline)
     def _geometry(nx, ny, nz, sx, sy, sz):
         # the volume's constants for _block_densities: the largest point and cell index per
         # axis, element strides, and the unsigned offsets of the 7 other corners (the strides
@@ -548,23 +562,12 @@ if _AVAILABLE:  # pragma: no branch
         # (_block_densities), summed by the length each stands for, or their maximum
         B = _BLOCK
         geo = _geometry(nx, ny, nz, sx, sy, sz)
-        dens = np.empty(B, np.float32)
-        fxs = np.empty(B, np.float32)
-        fys = np.empty(B, np.float32)
-        fzs = np.empty(B, np.float32)
-        bs = np.empty(B, np.uint64)
+        dens, fxs, fys, fzs, bs = _block_buffers(B)
         for i in range(rows.shape[0]):
-            r = rows[i]
-            n = n_all[r]
-            L = length_all[r]
-            off = offset_all[r]
-            ex, ey, ez = entry[r, 0], entry[r, 1], entry[r, 2]
-            qx, qy, qz = step[r, 0], step[r, 1], step[r, 2]
+            n, L, off, ex, ey, ez, qx, qy, qz, s_last, seg_last = _ray(
+                rows[i], entry, step, n_all, length_all, offset_all, sd)
             k = k_first[i]
             stop = k_last[i]
-            last_start = (n - 1) * np.float64(sd)
-            s_last = np.float32(last_start + np.float64(off) * (L - last_start))
-            seg_last = np.float32(L - last_start)
             total = 0.0
             covered = 0.0
             peak = np.float32(0.0)
@@ -629,23 +632,15 @@ if _AVAILABLE:  # pragma: no branch
         # the opacity table by interval: ot[lo * (M + 1) + grid step]
         ot = otable.ravel()
         uP = np.uint64(P)
-        dens = np.empty(B, np.float32)
-        fxs = np.empty(B, np.float32)
-        fys = np.empty(B, np.float32)
-        fzs = np.empty(B, np.float32)
-        bs = np.empty(B, np.uint64)
+        dens, fxs, fys, fzs, bs = _block_buffers(B)
         los = np.empty(B, np.int64)
         ops = np.empty(B, np.float64)
         cr = np.empty(B, np.float32)
         cg = np.empty(B, np.float32)
         cb = np.empty(B, np.float32)
         for i in range(rows.shape[0]):
-            r = rows[i]
-            n = n_all[r]
-            L = length_all[r]
-            off = offset_all[r]
-            ex, ey, ez = entry[r, 0], entry[r, 1], entry[r, 2]
-            qx, qy, qz = step[r, 0], step[r, 1], step[r, 2]
+            n, L, off, ex, ey, ez, qx, qy, qz, s_last, seg_last = _ray(
+                rows[i], entry, step, n_all, length_all, offset_all, sd)
             if use_box:
                 k, stop = _box_span(ex, ey, ez, qx, qy, qz, box_lo, box_hi, sd, n)
             else:
@@ -655,18 +650,11 @@ if _AVAILABLE:  # pragma: no branch
             Cr = 0.0
             Cg = 0.0
             Cb = 0.0
-            last_start = (n - 1) * np.float64(sd)
-            s_last = np.float32(last_start + np.float64(off) * (L - last_start))
-            seg_last = np.float32(L - last_start)
             done = False
             while k < stop and not done:
                 if use_skip:
                     # jump while the block's first sample lies in an empty macrocell
-                    if k == n - 1:
-                        last_start = (n - 1) * np.float64(sd)
-                        s = np.float32(last_start + np.float64(off) * (L - last_start))
-                    else:
-                        s = (np.float32(k) + off) * sd
+                    s = s_last if k == n - 1 else (np.float32(k) + off) * sd
                     ux = ex + s * qx
                     uy = ey + s * qy
                     uz = ez + s * qz
