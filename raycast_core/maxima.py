@@ -18,60 +18,11 @@ cubic pieces and solved exactly. Everything is vectorised over rays.
 import numpy as np
 
 from .reference import _cell_cubics, _horner, _piece_bounds
-from .sampling import Macrocells, _to_index, intersect_box
+from .sampling import Macrocells, _cut_at_planes, _to_index, intersect_box
 
 __all__ = ["ray_maxima", "running_maxima"]
 
 _RAY_CHUNK = 2048
-
-
-def _crossings(o, d, ta, tb, spacing, offset, shape):
-    """t of the crossings of planes ``offset + m * spacing`` (each axis) inside (ta, tb).
-
-    ``o``, ``d`` (M, 3): index-space ray of each interval; returns (interval, t) flat.
-    """
-    parts_i, parts_t = [], []
-    for a in range(3):
-        moving = np.flatnonzero(d[:, a] != 0.0)
-        if not moving.size:
-            continue
-        ua = o[moving, a] + ta[moving] * d[moving, a]
-        ub = o[moving, a] + tb[moving] * d[moving, a]
-        lo, hi = np.minimum(ua, ub), np.maximum(ua, ub)
-        m_top = (shape[a] - offset) / spacing
-        m_lo = np.clip(np.floor((lo - offset) / spacing) + 1, 0, m_top).astype(np.int64)
-        m_hi = np.clip(np.ceil((hi - offset) / spacing) - 1, -1, m_top).astype(np.int64)
-        count = np.maximum(m_hi - m_lo + 1, 0)
-        total = int(count.sum())
-        if not total:
-            continue
-        r = np.repeat(moving, count)
-        start = np.repeat(np.cumsum(count) - count, count)
-        m = np.repeat(m_lo, count) + (np.arange(total) - start)
-        t = (offset + m * spacing - o[r, a]) / d[r, a]
-        inside = (t > ta[r]) & (t < tb[r])
-        parts_i.append(r[inside])
-        parts_t.append(t[inside])
-    if not parts_i:
-        return np.zeros(0, np.int64), np.zeros(0)
-    return np.concatenate(parts_i), np.concatenate(parts_t)
-
-
-def _pieces(o, d, ta, tb, spacing, offset, shape, extra=None):
-    """Cut intervals (ta, tb) (M,) at the planes: (interval of each piece, its ends)."""
-    M = len(ta)
-    i, t = _crossings(o, d, ta, tb, spacing, offset, shape)
-    ids = [np.arange(M), np.arange(M), i]
-    ts = [ta, tb, t]
-    if extra is not None:
-        ids.append(extra[0])
-        ts.append(extra[1])
-    ii = np.concatenate(ids)
-    tt = np.concatenate(ts)
-    order = np.lexsort((tt, ii))
-    ii, tt = ii[order], tt[order]
-    keep = (ii[1:] == ii[:-1]) & (tt[1:] > tt[:-1])
-    return ii[:-1][keep], tt[:-1][keep], tt[1:][keep]
 
 
 def _cubic_maxima(volume, o, d, ta, tb):
@@ -115,7 +66,7 @@ def _chunk_maxima(volume, o, dw, best):
     cells = Macrocells.of(volume)
     size = float(cells.size)
     # macrocell intervals, bounded by the macrocell maxima
-    iv, ta, tb = _pieces(oi[rays], di[rays], t_in[rays], t_out[rays], size, 0.0, shape)
+    iv, ta, tb = _cut_at_planes(oi[rays], di[rays], t_in[rays], t_out[rays], size, 0.0, shape)
     r = rays[iv]
     mid = oi[r] + (0.5 * (ta + tb))[:, None] * di[r]
     c = np.clip((mid // size).astype(np.intp), 0, np.asarray(cells.shape) - 1)
@@ -132,7 +83,7 @@ def _chunk_maxima(volume, o, dw, best):
         if not grp.size:
             continue
         rg = r[grp]
-        ip, pa, pb = _pieces(oi[rg], di[rg], ta[grp], tb[grp], 1.0, 0.5, shape)
+        ip, pa, pb = _cut_at_planes(oi[rg], di[rg], ta[grp], tb[grp], 1.0, 0.5, shape)
         rr = rg[ip]
         vmax = _cubic_maxima(volume, oi[rr], di[rr], pa, pb)
         np.maximum.at(best, rr, vmax)
@@ -155,7 +106,7 @@ def running_maxima(volume, origin, direction, t_in, boundaries):
         return np.zeros(0)
     shape = np.asarray(volume.shape, np.float64)
     extra = (np.zeros(n - 1, np.int64), b[1:-1])
-    ip, pa, pb = _pieces(oi, di, b[:1], b[-1:], 1.0, 0.5, shape, extra=extra)
+    ip, pa, pb = _cut_at_planes(oi, di, b[:1], b[-1:], 1.0, 0.5, shape, extra=extra)
     vmax = _cubic_maxima(volume, oi[ip], di[ip], pa, pb)
     seg = np.clip(np.searchsorted(b, 0.5 * (pa + pb), side="right") - 1, 0, n - 1)
     per = np.zeros(n)

@@ -45,7 +45,7 @@ from typing import NamedTuple, Optional
 import numpy as np
 from numpy.polynomial import legendre as _leg
 
-from .sampling import _to_index, intersect_box
+from .sampling import _cut_at_planes, _to_index, intersect_box
 from .settings import Settings
 
 __all__ = ["exact_maximum", "exact_average", "exact_first", "exact_accumulate",
@@ -269,38 +269,10 @@ def ray_segments(volume, origins, directions):
     oi, di = _to_index(volume, o, d)
     shape = np.asarray(volume.shape, np.float64)
     t_in, t_out, hit = intersect_box(oi, di, np.zeros(3), shape)
-    R = len(t_in)
     hits = np.flatnonzero(hit)
-    ray_parts = [hits, hits]
-    t_parts = [t_in[hits], t_out[hits]]
-    for a in range(3):
-        n = volume.shape[a]
-        if n == 1:
-            continue
-        moving = hits[di[hits, a] != 0.0]
-        ua = oi[moving, a] + t_in[moving] * di[moving, a]
-        ub = oi[moving, a] + t_out[moving] * di[moving, a]
-        lo, hi = np.minimum(ua, ub), np.maximum(ua, ub)
-        k_lo = np.clip(np.floor(lo - 0.5) + 1, 0, n - 1).astype(np.int64)
-        k_hi = np.clip(np.ceil(hi - 0.5) - 1, 0, n - 1).astype(np.int64)
-        count = np.maximum(k_hi - k_lo + 1, 0)
-        total = int(count.sum())
-        if not total:
-            continue
-        r = np.repeat(moving, count)
-        start = np.repeat(np.cumsum(count) - count, count)
-        k = np.repeat(k_lo, count) + (np.arange(total) - start)
-        t = (k + 0.5 - oi[r, a]) / di[r, a]
-        inside = (t > t_in[r]) & (t < t_out[r])
-        ray_parts.append(r[inside])
-        t_parts.append(t[inside])
-    rr = np.concatenate(ray_parts)
-    tt = np.concatenate(t_parts)
-    order = np.lexsort((tt, rr))
-    rr, tt = rr[order], tt[order]
-    keep = (rr[1:] == rr[:-1]) & (tt[1:] > tt[:-1])
-    ray = rr[:-1][keep]
-    ta, tb = tt[:-1][keep], tt[1:][keep]
+    # pieces between the planes of voxel centres: the density is one cubic in each
+    i, ta, tb = _cut_at_planes(oi[hits], di[hits], t_in[hits], t_out[hits], 1.0, 0.5, shape)
+    ray = hits[i]
     coef = _cell_cubics(volume, oi[ray], di[ray], ta, tb)
     return Segments(o, d, t_in, t_out, hit, ray, ta, tb, coef)
 
