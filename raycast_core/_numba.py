@@ -618,6 +618,9 @@ if _AVAILABLE:  # pragma: no branch
         inv = np.float32(1.0 / msize)
         M = otable.shape[1] - 1
         use_table = correction and M > 0
+        Mf = np.float32(M)
+        uM1 = np.uint64(M + 1)
+        uMm1 = np.uint64(max(M - 1, 0))
         # per table interval, one row: key, weight scale, then base and delta of a, r, g, b
         P = 10
         par = np.empty(K * P, np.float32)
@@ -681,7 +684,33 @@ if _AVAILABLE:  # pragma: no branch
                     for j in range(nb):
                         los[j] += dens[j] >= kq
                 # 3. weight, opacity (corrected) and colour of each sample
-                for j in range(nb):
+                if use_table:
+                    # full-length samples (all but a ray's last) interpolate the opacity
+                    # table: one branch-free loop, the last sample fixed after it
+                    for j in range(nb):
+                        pl = np.uint64(los[j]) * uP
+                        w = (dens[j] - par[pl]) * par[pl + np.uint64(1)]
+                        w = min(max(w, zero), one)
+                        alpha = par[pl + np.uint64(3)] * w + par[pl + np.uint64(2)]
+                        g = w * Mf
+                        gi = min(np.uint64(g), uMm1)
+                        gf = np.float64(g - np.float32(gi))
+                        t0 = np.uint64(los[j]) * uM1 + gi
+                        o0 = ot[t0]
+                        o = o0 + (ot[t0 + np.uint64(1)] - o0) * gf
+                        ops[j] = o if alpha != zero else 0.0
+                        cr[j] = par[pl + np.uint64(5)] * w + par[pl + np.uint64(4)]
+                        cg[j] = par[pl + np.uint64(7)] * w + par[pl + np.uint64(6)]
+                        cb[j] = par[pl + np.uint64(9)] * w + par[pl + np.uint64(8)]
+                    if k + nb == n:
+                        j = nb - 1
+                        pl = np.uint64(los[j]) * uP
+                        w = (dens[j] - par[pl]) * par[pl + np.uint64(1)]
+                        w = min(max(w, zero), one)
+                        alpha = par[pl + np.uint64(3)] * w + par[pl + np.uint64(2)]
+                        o = _corrected(alpha, los[j], w, seg_last, sd, ref, ot, M, use_table)
+                        ops[j] = o if alpha != zero else 0.0
+                for j in range(nb if not use_table else 0):
                     d = dens[j]
                     pl = np.uint64(los[j]) * uP
                     w = (d - par[pl]) * par[pl + np.uint64(1)]
