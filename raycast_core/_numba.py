@@ -53,6 +53,9 @@ def available():
 METHOD_IDS = {"accumulate": 0, "average": 1, "maximum": 2, "first": 3}
 
 
+_U8 = np.arange(256, dtype=np.float32)   # uint8 -> float32 (the same values as a conversion)
+
+
 def kernel_for(settings):
     """A callable ``(volume, tf, rays, settings, chunk, skip, stop) -> (C, O, value)`` for one
     render (it prepares the kernels' arguments once, on its first chunk), or None when Numba
@@ -292,7 +295,7 @@ if _AVAILABLE:  # pragma: no branch
         return max(kn, k)
 
     @njit(**_opts)
-    def _march(flat, sx, sy, sz, nx, ny, nz, low, span, scale_low, scale_span,
+    def _march(flat, sx, sy, sz, nx, ny, nz, low, span, scale_low, scale_span, lut,
                keys, wsc, base, delta, entry, step, n_all, length_all, offset_all,
                rows, k_first, k_last, method, sd, cutoff_tol, Y, correction, ref,
                use_skip, dist, mshape0, mshape1, mshape2, msize,
@@ -507,7 +510,7 @@ if _AVAILABLE:  # pragma: no branch
                 dx, dy, dz, dx + dy, dx + dz, dy + dz, dx + dy + dz)
 
     @njit(**_inline)
-    def _block_densities(flat, geo, k, nb, n, off, sd, s_last, ex, ey, ez, qx, qy, qz, low,
+    def _block_densities(flat, lut, geo, k, nb, n, off, sd, s_last, ex, ey, ez, qx, qy, qz, low,
                          span, fxs, fys, fzs, bs, dens):
         # densities of samples k .. k + nb - 1 of one ray into dens[:nb], as
         # sampling._Sampler.at: two loops without branches or carried dependencies
@@ -536,14 +539,25 @@ if _AVAILABLE:  # pragma: no branch
             fx = fxs[j]
             fy = fys[j]
             fz = fzs[j]
-            v000 = np.float32(flat[b0])
-            v100 = np.float32(flat[b0 + dx])
-            v010 = np.float32(flat[b0 + dy])
-            v110 = np.float32(flat[b0 + dxy])
-            v001 = np.float32(flat[b0 + dz])
-            v101 = np.float32(flat[b0 + dxz])
-            v011 = np.float32(flat[b0 + dyz])
-            v111 = np.float32(flat[b0 + dxyz])
+            if lut is not None:
+                # uint8: a table load instead of an int-to-float conversion (the same value)
+                v000 = lut[flat[b0]]
+                v100 = lut[flat[b0 + dx]]
+                v010 = lut[flat[b0 + dy]]
+                v110 = lut[flat[b0 + dxy]]
+                v001 = lut[flat[b0 + dz]]
+                v101 = lut[flat[b0 + dxz]]
+                v011 = lut[flat[b0 + dyz]]
+                v111 = lut[flat[b0 + dxyz]]
+            else:
+                v000 = np.float32(flat[b0])
+                v100 = np.float32(flat[b0 + dx])
+                v010 = np.float32(flat[b0 + dy])
+                v110 = np.float32(flat[b0 + dxy])
+                v001 = np.float32(flat[b0 + dz])
+                v101 = np.float32(flat[b0 + dxz])
+                v011 = np.float32(flat[b0 + dyz])
+                v111 = np.float32(flat[b0 + dxyz])
             c00 = (v100 - v000) * fx + v000
             c10 = (v110 - v010) * fx + v010
             c01 = (v101 - v001) * fx + v001
@@ -556,7 +570,8 @@ if _AVAILABLE:  # pragma: no branch
             dens[j] = min(max(d, zero), one)
 
     @njit(nogil=True, cache=True, fastmath=False, error_model="numpy", boundscheck=False)
-    def _reduce(flat, sx, sy, sz, nx, ny, nz, low, span, scale_low, scale_span, entry, step,
+    def _reduce(flat, sx, sy, sz, nx, ny, nz, low, span, scale_low, scale_span, lut, entry,
+                step,
                 n_all, length_all, offset_all, rows, k_first, k_last, sd, method, value_out):
         # average (method 1) and maximum (2): the densities of _march in blocks
         # (_block_densities), summed by the length each stands for, or their maximum
@@ -573,7 +588,7 @@ if _AVAILABLE:  # pragma: no branch
             peak = np.float32(0.0)
             while k < stop:
                 nb = min(B, stop - k)
-                _block_densities(flat, geo, k, nb, n, off, sd, s_last, ex, ey, ez, qx, qy, qz,
+                _block_densities(flat, lut, geo, k, nb, n, off, sd, s_last, ex, ey, ez, qx, qy, qz,
                                  low, span, fxs, fys, fzs, bs, dens)
                 if method == 1:
                     for j in range(nb):
@@ -591,7 +606,7 @@ if _AVAILABLE:  # pragma: no branch
 
     @njit(nogil=True, cache=True, fastmath=False, error_model="numpy",
           boundscheck=False)
-    def _accumulate(flat, sx, sy, sz, nx, ny, nz, low, span, scale_low, scale_span,
+    def _accumulate(flat, sx, sy, sz, nx, ny, nz, low, span, scale_low, scale_span, lut,
                     keys, wsc, base, delta, entry, step, n_all, length_all, offset_all,
                     rows, k_first, k_last, sd, cutoff_tol, correction, ref,
                     use_skip, dist, m0, m1, m2, msize, otable, use_box, box_lo, box_hi,
@@ -675,7 +690,7 @@ if _AVAILABLE:  # pragma: no branch
                             continue
                 nb = min(B, stop - k)
                 # 1. positions and trilinear densities (as sampling._Sampler.at)
-                _block_densities(flat, geo, k, nb, n, off, sd, s_last, ex, ey, ez, qx, qy, qz,
+                _block_densities(flat, lut, geo, k, nb, n, off, sd, s_last, ex, ey, ez, qx, qy, qz,
                                  low, span, fxs, fys, fzs, bs, dens)
                 los[:nb] = 0
                 # 2. the table interval of each density, as TransferFunction.channels
@@ -939,7 +954,8 @@ def _arguments(volume, tf, settings, skip):
     Y = np.float32(settings.density_matching_value)
     return dict(
         volume=(sampler.flat, st[0], st[1], st[2], sh[0], sh[1], sh[2], sampler.low,
-                sampler.span, bool(sampler.low != 0.0), bool(sampler.span != 1.0)),
+                sampler.span, bool(sampler.low != 0.0), bool(sampler.span != 1.0),
+                _U8 if sampler.flat.dtype == np.uint8 else None),
         table=(tf.keys, tf._w_scale, np.ascontiguousarray(np.stack(tf._base, axis=1)),
                np.ascontiguousarray(np.stack(tf._delta, axis=1))),
         sd=sd, method=method, fused=fused, reduce=reduce, use_box=use_box, box_lo=box_lo, box_hi=box_hi,
