@@ -71,15 +71,19 @@ class _Accumulate(_Method):
         self.C = np.zeros((n_rays, 3), np.float64)
         self.T = np.ones(n_rays, np.float64)  # transmittance, O = 1 - T
 
+    #: samples() gives the colours c (emission o c) rather than the emission itself
+    emits_colours = True
+
     def samples(self, d, lengths, valid):
         """Per sample: the table's (r, g, b, alpha) (float32), the opacity o after opacity
-        correction (float64) and the premultiplied emission (o r, o g, o b); all (B, R)."""
+        correction (float64) and what it emits: the colours (r, g, b), o times which is the
+        emission (:attr:`emits_colours`); all (B, R)."""
         tf = self.tf
         lo, w = tf._interval_weights(d)
         r, g, b, alpha = [tf._channel(c, lo, w) for c in range(4)]
         alpha *= valid
         o = corrected_opacity(tf, alpha, lo, w, lengths, self.settings)
-        return (r, g, b, alpha), o, (o * r, o * g, o * b)
+        return (r, g, b, alpha), o, (r, g, b)
 
     def step(self, d, lengths, valid, record):
         table, a, emission = self.samples(d, lengths, valid)
@@ -100,6 +104,8 @@ class _Accumulate(_Method):
             cut = np.arange(B)[:, None] > np.where(done, j, B)[None, :]
             before = np.where(cut, 0.0, before).astype(before.dtype, copy=False)
         rec = None
+        if self.emits_colours:
+            before = before * a     # the weight of each colour
         if record:
             contrib = np.stack([before * e for e in emission], axis=-1)    # (B, R, 3)
             C = np.cumsum(contrib, axis=0) + self.C[None]
@@ -141,6 +147,8 @@ class _Preintegrated(_Accumulate):
         with np.errstate(divide="ignore", invalid="ignore"):
             c = [np.where(a > 0, e / a, 0.0).astype(np.float32) for e in E]
         return (c[0], c[1], c[2], a), o, E
+
+    emits_colours = False
 
 
 # -- opacity correction -------------------------------------------------------------------------
@@ -190,7 +198,9 @@ def corrected_opacity(tf, alpha, lo, w, lengths, settings):
         lr *= ratio
         np.nan_to_num(lr, copy=False, nan=0.0)
         o.ravel()[direct] = -np.expm1(lr)
-    o *= alpha != 0
+    # zero alpha gives exactly 0 from the table too: alpha is linear inside an interval and
+    # never negative, so it is 0 only at a grid point of alpha 0 (w = 0, or w = 1 where the
+    # interpolation is o0 + (0 - o0)) or on an interval of alpha 0 (a column of zeros)
     return o
 
 
