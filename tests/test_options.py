@@ -426,3 +426,15 @@ def test_segment_integrals_cut_at_the_keys_so_a_narrow_peak_is_integrated():
     np.testing.assert_allclose(E, Eb, atol=1e-5)
     # front to back and back to front cross the same medium
     assert tau[0] == pytest.approx(tau[1], rel=1e-12)
+
+
+def test_a_pieces_optical_depth_is_exact_for_a_linear_opacity():
+    # the mean of -ln(1 - a) over a linear a, by hand from the antiderivative
+    # (1 - a) ln(1 - a) + a: from 0 to 1 it is 1; from 0 to 1/2, (1/2 ln(1/2) + 1/2) / (1/2)
+    # = 1 - ln 2; a (nearly) constant a gives -ln(1 - a) at its mean; a = 1 throughout is opaque
+    got = pre._mean_depth(np.array([0.0, 0.0, 0.5, 0.3, 1.0]),
+                          np.array([1.0, 0.5, 0.5, 0.3 + 1e-9, 1.0]))
+    want = [1.0, 1.0 - np.log(2.0), np.log(2.0), -np.log1p(-(0.3 + 5e-10)), np.inf]
+    np.testing.assert_allclose(got, want, rtol=1e-9)
+    # opaque only where a = 1 on the whole piece: a ramp up to 1 has a finite depth
+    assert np.isfinite(pre._mean_depth(np.array([0.9]), np.array([1.0])))[0]
