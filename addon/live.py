@@ -475,11 +475,12 @@ def _on_load_post(*_args):
             with suspended():
                 p.loading = p.rendering = False
                 p.load_progress = p.render_progress = 0.0
-    # .vdb files live in the session's temp folder: write them again; colours of files saved
-    # before they were linearised are rewritten too
+    # recast every set-up scene: the preview, histogram and render images are generated
+    # images and the sidebar icons live in memory, so neither comes back from the file;
+    # .vdb files live in the session's temp folder and are written again; colours of files
+    # saved before they were linearised are rewritten too
     for scene in bpy.data.scenes:
-        if hasattr(scene, "raycast") and is_set_up(scene) and (
-                scene.raycast.show_volume or sc.colors_outdated(scene)):
+        if hasattr(scene, "raycast") and is_set_up(scene):
             # matrix_world is not saved (runtime data): evaluate it before casting from it
             if scene.view_layers:
                 scene.view_layers[0].update()

@@ -124,3 +124,29 @@ def test_volume_file_is_written_again_after_reopening(ext, scene, tmp_path):
     data = obj(bpy.context.scene, "volume").data
     assert os.path.isfile(bpy.path.abspath(data.filepath))
     assert data.grids.is_loaded and "density" in [g.name for g in data.grids]
+
+
+def test_preview_and_histogram_images_come_back_after_reopening(ext, scene, tmp_path):
+    """Generated images keep no pixels in the file: opening it recasts, so the render preview
+    and the histogram show what they showed when it was saved (not a blank image)."""
+    import importlib
+    pv = importlib.import_module(f"{ext.name}.preview_image")
+    scene.raycast.dataset = "shells"
+    bpy.ops.raycast.select_pixel(row=2, col=3)
+
+    def pixels(role):
+        img = pv.find_image(role)
+        px = np.empty(len(img.pixels), np.float32)
+        img.pixels.foreach_get(px)
+        return tuple(img.size), px
+
+    before = {role: pixels(role) for role in ("preview", "histogram")}
+    assert before["preview"][1].std() > 0 and before["histogram"][1].std() > 0
+    path = str(tmp_path / "images.blend")
+    bpy.ops.wm.save_as_mainfile(filepath=path)
+    bpy.ops.wm.read_homefile(use_empty=True)
+    bpy.ops.wm.open_mainfile(filepath=path)
+    for role, (size, px) in before.items():
+        got_size, got = pixels(role)
+        assert got_size == size
+        np.testing.assert_allclose(got, px, atol=1 / 255, err_msg=role)
