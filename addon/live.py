@@ -488,6 +488,15 @@ def _on_load_post(*_args):
 
 
 @persistent
+def _on_save_pre(*_args):
+    # the rendered image is a generated image (its pixels are not saved) and it is not
+    # recast on load (a whole render): pack it into the file, as it is now
+    img = preview_image.find_image("render")
+    if img is not None and img.has_data and img.size[0] > 0:
+        img.pack()
+
+
+@persistent
 def _on_undo(*_args):
     # undo restored older geometry and settings: recast from them when next asked
     _STATES.clear()
@@ -496,6 +505,7 @@ def _on_undo(*_args):
 
 _HANDLERS = ((bpy.app.handlers.depsgraph_update_post, _on_depsgraph_update),
              (bpy.app.handlers.load_post, _on_load_post),
+             (bpy.app.handlers.save_pre, _on_save_pre),
              (bpy.app.handlers.undo_post, _on_undo),
              (bpy.app.handlers.redo_post, _on_undo))
 

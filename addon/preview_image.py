@@ -107,9 +107,13 @@ def write_preview(scene, frame):
 
 
 def write_render(pixels):
-    """Put a rendered (H, W, 4) image (row 0 at the top) into the "Ray Casting Render" image."""
+    """Put a rendered (H, W, 4) image (row 0 at the top) into the "Ray Casting Render" image.
+
+    It is kept with the file (a fake user; saving packs its pixels, see ``live``)."""
     px = np.clip(np.asarray(pixels, np.float32), 0.0, 1.0)
-    return write_image(RENDER_NAME, "render", px)
+    img = write_image(RENDER_NAME, "render", px)
+    img.use_fake_user = True
+    return img
 
 
 def resolve_path(path):

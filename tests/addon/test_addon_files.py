@@ -150,3 +150,38 @@ def test_preview_and_histogram_images_come_back_after_reopening(ext, scene, tmp_
         got_size, got = pixels(role)
         assert got_size == size
         np.testing.assert_allclose(got, px, atol=1 / 255, err_msg=role)
+
+
+def test_the_rendered_image_is_packed_into_the_saved_file(ext, scene, tmp_path):
+    """Not recast on load (a whole render), so the file keeps it: the same pixels after
+    reopening, and a render after that replaces them (and is packed again on saving)."""
+    import importlib
+    ops = importlib.import_module(f"{ext.name}.ui_operators")
+    pv = importlib.import_module(f"{ext.name}.preview_image")
+
+    def pixels():
+        img = pv.find_image("render")
+        px = np.empty(len(img.pixels), np.float32)
+        img.pixels.foreach_get(px)
+        return tuple(img.size), px
+
+    ops.render_to_image(scene, 24, 18)
+    size, before = pixels()
+    assert before.std() > 0
+    path = str(tmp_path / "render.blend")
+    bpy.ops.wm.save_as_mainfile(filepath=path)
+    bpy.ops.wm.read_homefile(use_empty=True)
+    bpy.ops.wm.open_mainfile(filepath=path)
+    got_size, got = pixels()
+    assert got_size == size
+    np.testing.assert_allclose(got, before, atol=0.5 / 255 + 1e-6)
+    # render again at another size into the packed image, save, reopen: the new one
+    scene = bpy.context.scene
+    scene.raycast.background = (1.0, 0.0, 1.0)
+    ops.render_to_image(scene, 20, 10)
+    size2, again = pixels()
+    bpy.ops.wm.save_as_mainfile(filepath=path)
+    bpy.ops.wm.open_mainfile(filepath=path)
+    got_size, got = pixels()
+    assert got_size == size2 == (20, 10)
+    np.testing.assert_allclose(got, again, atol=0.5 / 255 + 1e-6)
