@@ -333,7 +333,7 @@ def load_volume(path, dims=None, dtype=None, spacing=None, byte_order=None, valu
     meta = side[1] if side else {}
     if kind == ".npy":
         _raw_only(path, dtype=dtype, byte_order=byte_order)
-        data = _load_npy(path)
+        data = _load_npy(path, report)
         if dims is not None and tuple(data.shape) != _dims(dims, str(path)):
             raise ValueError(f"{path}: array has shape {data.shape}, not the dims {tuple(dims)} given")
         name = meta.get("name") or _stem(path.name)
@@ -431,6 +431,40 @@ def _read_raw(path, dims, dt, gz, report=None):
     return flat.reshape(nz, ny, nx).transpose(2, 1, 0)
 
 
+def _read_npy_chunks(path, report):
+    """The array of a plain version 1 or 2 .npy of a numeric dtype, or None (not one)."""
+    fmt = np.lib.format
+    try:
+        with open(path, "rb") as f:
+            version = fmt.read_magic(f)
+            if version == (1, 0):
+                shape, fortran, dt = fmt.read_array_header_1_0(f)
+            elif version == (2, 0):
+                shape, fortran, dt = fmt.read_array_header_2_0(f)
+            else:
+                return None
+            if dt.hasobject:
+                return None
+            count = int(np.prod(shape, dtype=np.int64))
+            need = count * dt.itemsize
+            flat = np.empty(count, dtype=dt)
+            view = memoryview(flat.view(np.uint8))
+            got = 0
+            while got < need:
+                n = f.readinto(view[got:got + _RAW_CHUNK])
+                if not n:
+                    break
+                got += n
+                if report is not None:
+                    report(got / need)
+            view.release()
+    except (OSError, ValueError, EOFError):
+        return None
+    if got != need:
+        return None      # truncated: np.load says so
+    return flat.reshape(shape[::-1]).T if fortran else flat.reshape(shape)
+
+
 def _gunzip_exact(path, need, dims, dt, report=None):
     """Decompress into one bytearray of ``need`` bytes (no second copy)."""
     buf = bytearray(need)
@@ -460,7 +494,12 @@ def _gunzip_exact(path, need, dims, dt, report=None):
     return buf
 
 
-def _load_npy(path):
+def _load_npy(path, report=None):
+    """The array of a .npy file, read in chunks (progress, cancel) like a raw file; other
+    cases (an .npz, a version-3 header, errors) go through ``np.load`` for its messages."""
+    data = _read_npy_chunks(path, report)
+    if data is not None:
+        return data
     try:
         data = np.load(path, allow_pickle=False, mmap_mode=None)
     except ValueError as e:

@@ -404,3 +404,21 @@ def test_cancel_stops_loading_with_load_cancelled(tmp_path, gz):
     with pytest.raises(LoadCancelled):
         load_volume(path, cancel=cancel)
     assert len(calls) == 2
+
+
+@pytest.mark.parametrize("order", ["C", "F"])
+def test_npy_loads_in_chunks_with_progress_and_cancel(tmp_path, order):
+    from raycast_core.io import LoadCancelled
+    data = np.asarray((np.arange(160 * 256 * 256) % 251).astype(np.uint16).reshape(160, 256, 256),
+                      order=order)                     # 20 MiB: several 4 MiB chunks
+    path = tmp_path / "big.npy"
+    np.save(path, data)
+    seen = []
+    vol = load_volume(path, progress=seen.append)
+    assert seen[0] == 0.0 and seen[-1] == 1.0 and len(seen) >= 5
+    assert all(a <= b for a, b in zip(seen, seen[1:]))
+    assert vol.data.dtype == np.uint16 and np.array_equal(vol.data, data)
+    calls = []
+    with pytest.raises(LoadCancelled):
+        load_volume(path, cancel=lambda: calls.append(1) or len(calls) >= 2)
+    assert len(calls) == 2
