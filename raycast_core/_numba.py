@@ -10,7 +10,7 @@ multiply-adds (NumPy has none), so the densities, opacities and transmittance ar
 the NumPy path's: every ray stops at the same sample, and the images agree to float32
 rounding of the colour sums (1e-6; in practice they are equal). They release the GIL, so the
 renderer's threads over chunks of rays run them in parallel. Records (``cast_ray``) always use
-the NumPy path. :func:`camera_rays` makes a chunk's camera rays in the worker thread (bit for
+the NumPy path. :class:`CameraRays` makes a chunk's camera rays in the worker thread (bit for
 bit those of ``Camera.pixel_rays`` and ``render._Rays``), so no single-threaded set-up runs
 before the kernels.
 
@@ -830,15 +830,10 @@ if _AVAILABLE:  # pragma: no branch
                 step[p, a] = np.float32(di[a])
 
 
-def camera_rays(camera, supersampling, volume, settings, rays, start, stop):
-    """Fill rays ``[start, stop)`` of ``rays`` (a ``render._Rays.allocate``; pixel-major, s*s
-    sub-rays each) exactly as ``render._Rays(volume, *camera.pixel_rays(s), settings)``."""
-    CameraRays(camera, supersampling, volume, settings).fill(rays, start, stop)
-
-
 class CameraRays:
-    """:func:`camera_rays` for many chunks of one render: the camera's and the volume's
-    constants are prepared once."""
+    """Fills rays ``[start, stop)`` of a ``render._Rays.allocate`` (pixel-major, s*s sub-rays
+    each) exactly as ``render._Rays(volume, *camera.pixel_rays(s), settings)`` would, chunk
+    by chunk (:meth:`fill`); the camera's and the volume's constants are prepared once."""
 
     def __init__(self, camera, supersampling, volume, settings):
         from .sampling import _MERGE_TOLERANCE

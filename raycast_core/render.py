@@ -35,7 +35,7 @@ class _Rays:
         d = np.asarray(directions, dtype=np.float64).reshape(-1, 3)
         if not (np.all(np.isfinite(o)) and np.all(np.isfinite(d))):
             raise ValueError("ray origins and directions must be finite")
-        # summed left to right, as the compiled set-up (_numba.camera_rays) does
+        # summed left to right, as the compiled set-up (_numba.CameraRays) does
         x, y, z = d[:, 0], d[:, 1], d[:, 2]
         norm = np.sqrt(x * x + y * y + z * z)[:, None]
         if np.any(norm == 0):
@@ -55,7 +55,7 @@ class _Rays:
     @classmethod
     def allocate(cls, count):
         """Uninitialised arrays for ``count`` rays, filled chunk by chunk (by
-        :func:`raycast_core._numba.camera_rays`) as :meth:`__init__` would fill them."""
+        :class:`raycast_core._numba.CameraRays`) as :meth:`__init__` would fill them."""
         self = cls.__new__(cls)
         self.origins = np.empty((count, 3))
         self.directions = np.empty((count, 3))

@@ -249,8 +249,9 @@ def test_numba_camera_rays_are_the_numpy_rays_bit_for_bit(supersampling, where):
     o, d = cam.pixel_rays(supersampling)
     want = render_mod._Rays(vol, o.reshape(-1, 3), d.reshape(-1, 3), s)
     got = render_mod._Rays.allocate(want.n.size)
-    _numba.camera_rays(cam, supersampling, vol, s, got, 0, 7)   # two chunks
-    _numba.camera_rays(cam, supersampling, vol, s, got, 7, want.n.size)
+    fill = _numba.CameraRays(cam, supersampling, vol, s).fill
+    fill(got, 0, 7)   # two chunks
+    fill(got, 7, want.n.size)
     assert want.hit.any() and (where == "inside" or not want.hit.all())
     for name in ("origins", "directions", "t_in", "t_out", "hit", "length", "n", "entry",
                  "step", "offset"):
