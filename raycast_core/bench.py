@@ -86,10 +86,11 @@ def peak_memory(volume, tf, camera, settings, engine="numpy"):
 
 
 def vtk_render(volume, tf_rows, camera, sample_distance, reference_distance=0.1, repeat=3,
-               threads=None):
+               threads=None, method="accumulate"):
     """VTK's vtkFixedPointVolumeRayCastMapper on the same volume, camera, sample distance and
     table (colour and scalar opacity per row, opacity unit distance = the reference distance,
-    linear interpolation, no shading), off screen.
+    linear interpolation, no shading), off screen; ``method`` accumulate (VTK's composite
+    blend) or maximum (its maximum intensity blend).
 
     Returns ``(seconds per frame (best of repeat, after one warm-up frame), RGB image
     float32 (H, W, 3))`` or None when vtk is not installed.
@@ -128,6 +129,10 @@ def vtk_render(volume, tf_rows, camera, sample_distance, reference_distance=0.1,
     mapper.SetSampleDistance(sample_distance)
     mapper.SetInteractiveSampleDistance(sample_distance)
     mapper.SetNumberOfThreads(threads or os.cpu_count() or 1)
+    if method == "maximum":
+        mapper.SetBlendModeToMaximumIntensity()
+    elif method != "accumulate":
+        raise ValueError(f"VTK is timed for accumulate and maximum; got {method!r}")
     vol = vtk.vtkVolume()
     vol.SetMapper(mapper)
     vol.SetProperty(prop)
@@ -217,23 +222,29 @@ def main(args):
                    Settings(sample_distance=sd), engine="numba")
         results[e] = speed(vol, tf, cam, args.methods, sd, args.repeat, args.threads, e,
                            images[e])
-    vtk_result = vtk_render(vol, BENCH_TF, cam, sd, repeat=args.repeat, threads=args.threads) \
-        if "accumulate" in args.methods else None
+    vtk_results = {}
+    for method in ("accumulate", "maximum"):
+        if method in args.methods:
+            r = vtk_render(vol, BENCH_TF, cam, sd, repeat=args.repeat, threads=args.threads,
+                           method=method)
+            if r is not None:
+                vtk_results[method] = r
     print()
     print(f"{'method':<12}{'engine':<8}{'s/frame':>10}{'samples':>14}{'Msamples/s':>12}"
           f"{'x VTK':>8}")
     for e in engines:
         for method, sec, n, rate in results[e]:
-            rel = (f"{sec / vtk_result[0]:>8.2f}" if vtk_result and method == "accumulate"
+            rel = (f"{sec / vtk_results[method][0]:>8.2f}" if method in vtk_results
                    else f"{'':>8}")
             print(f"{method:<12}{e:<8}{sec:>10.3f}{n:>14,d}{rate / 1e6:>12.1f}{rel}")
-    if vtk_result:
-        ours = images["numpy"]["accumulate"][..., :3]
-        diff = np.abs(ours - vtk_result[1])
-        print(f"{'accumulate':<12}{'VTK':<8}{vtk_result[0]:>10.3f}{'':>14}{'':>12}{1.0:>8.2f}"
-              f"   (vtkFixedPointVolumeRayCastMapper, {args.threads or os.cpu_count()} threads;"
-              f" image differs from ours by {diff.mean():.4f} mean, {diff.max():.3f} max)")
-    else:
+    for method, (sec, vtk_image) in vtk_results.items():
+        diff = np.abs(images["numpy"][method][..., :3] - vtk_image)
+        blend = "composite" if method == "accumulate" else "maximum intensity"
+        print(f"{method:<12}{'VTK':<8}{sec:>10.3f}{'':>14}{'':>12}{1.0:>8.2f}"
+              f"   (vtkFixedPointVolumeRayCastMapper, {blend}, "
+              f"{args.threads or os.cpu_count()} threads; image differs from ours by "
+              f"{diff.mean():.4f} mean, {diff.max():.3f} max)")
+    if not vtk_results and ("accumulate" in args.methods or "maximum" in args.methods):
         print("VTK:     not installed (pip install vtk, the bench extra): not timed")
     if "numba" in engines:
         worst = max(float(np.abs(images["numba"][m] - images["numpy"][m]).max())

@@ -273,3 +273,30 @@ def test_numba_and_numpy_rays_stop_at_the_same_sample():
             a = rc.render(vol, tf, cam, s, engine="numba")
             b = rc.render(vol, tf, cam, s, engine="numpy")
             np.testing.assert_allclose(a, b, atol=1e-6, rtol=0)
+
+
+@pytest.mark.skipif(importlib.util.find_spec("vtk") is None, reason="vtk is not installed")
+@pytest.mark.parametrize("method", ["accumulate", "maximum"])
+def test_vtk_reference_renders_the_same_scene(method):
+    """bench speed times VTK on the same volume, camera, sample distance and table: its image
+    is of the same scene (within 30% mean difference: VTK samples and blends a little
+    differently), and the measure tells a view one voxel to the side apart."""
+    from raycast_core import bench
+    vol = corner_blobs()
+    rows = [(0.0, (0, 0, 0, 0)), (0.2, (0, 0, 0, 0)), (0.6, (1, 0.4, 0.1, 0.5)),
+            (1.0, (0.2, 0.6, 1, 0.8))]
+    s = rc.Settings(method=method, sample_distance=0.01)
+    tf = rc.TransferFunction(rows)
+
+    def view(target_x):
+        return rc.Camera.look_at((1.1, -3.2, 1.3), (target_x, 0, 0), fov=30.0, width=40,
+                                 height=32)
+
+    _, image = bench.vtk_render(vol, rows, view(0.0), 0.01, repeat=1, method=method)
+    ours = rc.render(vol, tf, view(0.0), s)[..., :3]
+    aside = rc.render(vol, tf, view(0.05), s)[..., :3]
+    assert image.shape == ours.shape and ours.max() > 0.2
+    assert np.abs(image - ours).mean() < 0.3 * ours.mean()
+    assert np.abs(image - aside).mean() > 0.3 * ours.mean()
+    with pytest.raises(ValueError, match="accumulate and maximum"):
+        bench.vtk_render(vol, rows, view(0.0), 0.01, method="first")
