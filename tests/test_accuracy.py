@@ -96,3 +96,20 @@ def test_the_table_text_has_a_line_per_row(report):
                "rmse": float(r["rmse"]), "max_error": float(r["max_error"])} for r in rows]
     text = accuracy.table_text(parsed)
     assert len(text.splitlines()) == len(rows) + 2
+
+
+def test_the_preintegration_study_runs_and_gives_a_verdict_per_dataset():
+    """tools/preintegration_study.py backs the README's pre-integration table: keep it
+    running (its quick version, about 10 s)."""
+    import os
+    import subprocess
+    import sys
+    from pathlib import Path
+    root = Path(__file__).resolve().parents[1]
+    out = subprocess.run([sys.executable, str(root / "tools" / "preintegration_study.py"),
+                          "--quick"], capture_output=True, text=True, timeout=300,
+                         env={**os.environ, "PYTHONPATH": str(root)})
+    assert out.returncode == 0, out.stderr
+    verdicts = [line for line in out.stdout.splitlines() if " at 0.02: " in line]
+    assert len(verdicts) == 3 * 5      # datasets x methods
+    assert all(("goal met" in v) or ("too large" in v) for v in verdicts)
