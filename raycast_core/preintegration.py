@@ -245,7 +245,13 @@ class PreintegrationTable:
         back = np.asarray(back, np.float32)
         lengths = np.asarray(lengths, np.float32)
         E, tau = self.lookup(front, back)
-        other = np.flatnonzero((lengths != self._length32).reshape(-1))
+        # zero-length segments (padding past a ray's end, too) hold nothing: no integral
+        empty = (lengths == 0).reshape(-1)
+        if empty.any():
+            tau.reshape(-1)[empty] = 0.0
+            for c in range(3):
+                E[c].reshape(-1)[empty] = 0.0
+        other = np.flatnonzero(((lengths != self._length32) & (lengths != 0)).reshape(-1))
         if other.size:
             Ed, td = segment_integrals(self.tf, front.reshape(-1)[other],
                                        back.reshape(-1)[other], lengths.reshape(-1)[other],
