@@ -43,9 +43,10 @@ def intersect_box(origins, directions, lo, hi):
     any_parallel = bool(parallel.any())
     safe = np.where(parallel, 1.0, d) if any_parallel else d
     t1 = lo - o
-    t1 /= safe
     t2 = hi - o
-    t2 /= safe
+    with np.errstate(over="ignore"):   # a nearly parallel component: +-inf, the right limit
+        t1 /= safe
+        t2 /= safe
     tmin = np.minimum(t1, t2)
     tmax = np.maximum(t1, t2, out=t2)
     if any_parallel:
