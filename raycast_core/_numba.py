@@ -15,8 +15,8 @@ bit those of ``Camera.pixel_rays`` and ``render._Rays``), so no single-threaded 
 before the kernels.
 
 Average and maximum have their own kernel, :func:`_reduce` (the densities in blocks, as
-below, summed by length or maximised); first and pre-integrated accumulate use
-:func:`_march`. Accumulate without pre-integration (the common case) has its own kernel,
+below, summed by length or maximised), and so has pre-integrated accumulate,
+:func:`_preintegrated` (a block's segment ends at once); first uses :func:`_march`. Accumulate without pre-integration (the common case) has its own kernel,
 :func:`_accumulate`:
 blocks of samples per ray taken in short dependency-free loops (positions, densities, table
 lookups) before one compositing loop, samples of zero alpha composited as o = 0 (no change),
@@ -604,6 +604,84 @@ if _AVAILABLE:  # pragma: no branch
             else:
                 value_out[i] = peak
 
+    @njit(nogil=True, cache=True, fastmath=False, error_model="numpy", boundscheck=False)
+    def _preintegrated(flat, sx, sy, sz, nx, ny, nz, low, span, scale_low, scale_span, lut,
+                       entry, step, n_all, length_all, offset_all, rows, k_first, k_last, sd,
+                       cutoff_tol, use_skip, dist, m0, m1, m2, msize, ptable, psize, pbreaks,
+                       pstarts, pscales, plength, keys64, cols64, substeps, ref64, C_out, O_out):
+        # pre-integrated accumulate: _march's segments in blocks, the densities of a block's
+        # nb + 1 segment ends at once (_block_densities from index k - 1: the entry point for
+        # k = 0), then each segment's table lookup (or direct integral) and compositing
+        B = _BLOCK
+        geo = _geometry(nx, ny, nz, sx, sy, sz)
+        dens, fxs, fys, fzs, bs = _block_buffers(B + 1)
+        vals = np.empty(4, np.float32)
+        E = np.empty(3)
+        n1 = np.float32(psize - 1)
+        for i in range(rows.shape[0]):
+            n, L, off, ex, ey, ez, qx, qy, qz, s_last, seg_last = _ray(
+                rows[i], entry, step, n_all, length_all, offset_all, sd)
+            k = k_first[i]
+            stop = k_last[i]
+            T = 1.0
+            Cr = 0.0
+            Cg = 0.0
+            Cb = 0.0
+            done = False
+            while k < stop and not done:
+                if use_skip:
+                    # as _march: jump from the front of segment k
+                    sf = np.float32(0.0) if k == 0 else _position(k - 1, off, sd, n, L)
+                    kn = _jump(dist, m0, m1, m2, msize, ex, ey, ez, qx, qy, qz, sf,
+                               ex + sf * qx, ey + sf * qy, ez + sf * qz, sd, off, k)
+                    if kn > k:
+                        k = kn
+                        continue
+                nb = min(B, stop - k)
+                _block_densities(flat, lut, geo, k - 1, nb + 1, n, off, sd, s_last, ex, ey, ez,
+                                 qx, qy, qz, low, span, fxs, fys, fzs, bs, dens)
+                for j in range(nb):
+                    d_front = dens[j]
+                    d = dens[j + 1]
+                    seg = seg_last if k + j == n - 1 else sd
+                    if seg != plength:
+                        tau = _segment_direct(keys64, cols64, np.float64(d_front),
+                                              np.float64(d), np.float64(seg), ref64,
+                                              substeps, E)
+                        tau = min(tau, 80.0)
+                        e0, e1, e2 = E[0], E[1], E[2]
+                    else:
+                        pf = _grid_coordinate(d_front, pbreaks, pstarts, pscales, n1)
+                        pb = _grid_coordinate(d, pbreaks, pstarts, pscales, n1)
+                        i0 = min(int(pf), psize - 2)
+                        j0 = min(int(pb), psize - 2)
+                        wf = pf - np.float32(i0)
+                        wb = pb - np.float32(j0)
+                        b00 = i0 * psize + j0
+                        for c in range(4):
+                            v00 = ptable[b00, c]
+                            v01 = ptable[b00 + 1, c]
+                            v10 = ptable[b00 + psize, c]
+                            v11 = ptable[b00 + psize + 1, c]
+                            v0 = v00 + wb * (v01 - v00)
+                            v1 = v10 + wb * (v11 - v10)
+                            vals[c] = v0 + wf * (v1 - v0)
+                        e0, e1, e2 = vals[0], vals[1], vals[2]
+                        tau = max(np.float64(vals[3]), 0.0)
+                    a = -math.expm1(-tau)
+                    Cr += T * e0
+                    Cg += T * e1
+                    Cb += T * e2
+                    T = T * (1.0 - a)
+                    if 1.0 - T >= cutoff_tol:
+                        done = True
+                        break
+                k += nb
+            C_out[i, 0] = Cr
+            C_out[i, 1] = Cg
+            C_out[i, 2] = Cb
+            O_out[i] = 1.0 - T
+
     @njit(nogil=True, cache=True, fastmath=False, error_model="numpy",
           boundscheck=False)
     def _accumulate(flat, sx, sy, sz, nx, ny, nz, low, span, scale_low, scale_span, lut,
@@ -884,7 +962,11 @@ class _Kernel:
         if skip is not None and not a["use_box"]:
             k_first, k_last = _occupied_span(skip, rays, chunk, a["sd"], k_last)
         vol = a["volume"]
-        if a["reduce"]:
+        if a["preint_blocks"]:
+            _preintegrated(*vol, rays.entry, rays.step, rays.n, rays.length, rays.offset, chunk,
+                           k_first, k_last, a["sd"], a["cutoff"], *a["skip"], *a["preint"][1:],
+                           C, O)
+        elif a["reduce"]:
             _reduce(*vol, rays.entry, rays.step, rays.n, rays.length, rays.offset, chunk,
                     k_first, k_last, a["sd"], a["method"], value)
         elif a["fused"]:
@@ -922,6 +1004,7 @@ def _arguments(volume, tf, settings, skip):
     method = METHOD_IDS[settings.method]
     fused = method == 0 and not settings.preintegrating and min(sampler.strides) >= 0
     reduce = method in (1, 2) and min(sampler.strides) >= 0
+    preint_blocks = method == 0 and settings.preintegrating and min(sampler.strides) >= 0
     # the fused kernel finds each ray's span inside the occupied box itself
     use_box = fused and skip is not None and skip.box is not None
     if use_box:
@@ -953,7 +1036,8 @@ def _arguments(volume, tf, settings, skip):
                 _U8 if sampler.flat.dtype == np.uint8 else None),
         table=(tf.keys, tf._w_scale, np.ascontiguousarray(np.stack(tf._base, axis=1)),
                np.ascontiguousarray(np.stack(tf._delta, axis=1))),
-        sd=sd, method=method, fused=fused, reduce=reduce, use_box=use_box, box_lo=box_lo, box_hi=box_hi,
+        sd=sd, method=method, fused=fused, reduce=reduce, preint_blocks=preint_blocks,
+        use_box=use_box, box_lo=box_lo, box_hi=box_hi,
         cutoff=cutoff_threshold(settings), Y=Y,
         correction=bool(settings.opacity_correction),
         ref=np.float32(settings.reference_distance), skip=skip_args,
