@@ -56,16 +56,23 @@ def speed(volume, tf, camera, methods, sample_distance, repeat=3, threads=None,
     n_samples = int(rays.n.sum())
     rows = []
     for method in methods:
-        s = Settings(method=method, sample_distance=sample_distance)
+        # a method's name, or (label, Settings fields) for an option
+        label, fields = (method, {"method": method}) if isinstance(method, str) else method
+        s = Settings(sample_distance=sample_distance, **fields)
         best = np.inf
         for _ in range(repeat):
             t0 = time.perf_counter()
             img = render(volume, tf, camera, s, threads=threads, engine=engine)
             best = min(best, time.perf_counter() - t0)
         if images is not None:
-            images[method] = img
-        rows.append((method, best, n_samples, n_samples / best))
+            images[label] = img
+        rows.append((label, best, n_samples, n_samples / best))
     return rows
+
+
+#: ``bench speed --options``: the options that cost the most time, on the same scene
+OPTIONS = (("acc. preint", {"method": "accumulate", "preintegrated": True}),
+           ("max. exact", {"method": "maximum", "exact_maximum": True}))
 
 
 def peak_memory(volume, tf, camera, settings, engine="numpy"):
@@ -220,8 +227,8 @@ def main(args):
             render(vol, tf, Camera.look_at(DEFAULT_CAMERA_POSITION, DEFAULT_CAMERA_TARGET,
                                            width=4, height=4),
                    Settings(sample_distance=sd), engine="numba")
-        results[e] = speed(vol, tf, cam, args.methods, sd, args.repeat, args.threads, e,
-                           images[e])
+        timed = list(args.methods) + (list(OPTIONS) if getattr(args, "options", False) else [])
+        results[e] = speed(vol, tf, cam, timed, sd, args.repeat, args.threads, e, images[e])
     vtk_results = {}
     for method in ("accumulate", "maximum"):
         if method in args.methods:
@@ -248,9 +255,9 @@ def main(args):
         print("VTK:     not installed (pip install vtk, the bench extra): not timed")
     if "numba" in engines:
         worst = max(float(np.abs(images["numba"][m] - images["numpy"][m]).max())
-                    for m in args.methods)
+                    for m in images["numpy"])
         over = sum(int((np.abs(images["numba"][m] - images["numpy"][m]).max(axis=-1) > 1e-6)
-                       .sum()) for m in args.methods)
+                       .sum()) for m in images["numpy"])
         print(f"numba against numpy: largest pixel difference {worst:.2e} "
               f"({over} pixels over 1e-6 in all methods)")
     print()

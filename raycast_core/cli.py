@@ -367,6 +367,8 @@ def build_parser():
     b.add_argument("--repeat", type=int, default=3, help="best of N runs (default 3)")
     b.add_argument("--threads", type=int, default=None)
     b.add_argument("--methods", nargs="+", choices=METHODS, default=list(METHODS))
+    b.add_argument("--options", action="store_true",
+                   help="speed: also time pre-integrated accumulate and the exact maximum")
     b.set_defaults(func=cmd_bench)
     return p
 

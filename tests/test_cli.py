@@ -221,3 +221,15 @@ def test_pixel_outside_the_image_is_a_clear_error(sandbox):
     r = run_cli(sandbox, "ray", "--dataset", "shells", "--pixel", "9", "0", "--size", "4")
     assert r.returncode != 0
     assert "Traceback" not in r.stderr
+
+
+def test_bench_speed_prints_a_row_per_method_and_option(sandbox):
+    import re
+    r = run_cli(sandbox, "bench", "speed", "--size", "16", "--volume-size", "32",
+                "--repeat", "1", "--methods", "accumulate", "first", "--options", timeout=300)
+    assert r.returncode == 0, r.stderr
+    for label in ("accumulate", "first", r"acc\. preint", r"max\. exact"):
+        assert re.search(rf"^{label}\s+numpy\s+\d", r.stdout, re.M), (label, r.stdout)
+    assert not re.search(r"^average\s", r.stdout, re.M)      # only the methods asked for
+    assert "peak memory" in r.stdout and "load 256x256x128" in r.stdout
+    assert_nothing_else_written(sandbox)
