@@ -249,6 +249,27 @@ if _AVAILABLE:  # pragma: no branch
         return before
 
     @njit(**_inline)
+    def _lookup(d_front, d, ptable, psize, pbreaks, pstarts, pscales, vals):
+        # = PreintegrationTable.lookup for one segment: (E r, g, b, tau), bilinear
+        n1 = np.float32(psize - 1)
+        pf = _grid_coordinate(d_front, pbreaks, pstarts, pscales, n1)
+        pb = _grid_coordinate(d, pbreaks, pstarts, pscales, n1)
+        i0 = min(int(pf), psize - 2)
+        j0 = min(int(pb), psize - 2)
+        wf = pf - np.float32(i0)
+        wb = pb - np.float32(j0)
+        b00 = i0 * psize + j0
+        for c in range(4):
+            v00 = ptable[b00, c]
+            v01 = ptable[b00 + 1, c]
+            v10 = ptable[b00 + psize, c]
+            v11 = ptable[b00 + psize + 1, c]
+            v0 = v00 + wb * (v01 - v00)
+            v1 = v10 + wb * (v11 - v10)
+            vals[c] = v0 + wf * (v1 - v0)
+        return vals[0], vals[1], vals[2], max(np.float64(vals[3]), 0.0)
+
+    @njit(**_inline)
     def _position(k, off, sd, n, length):
         # = render._Rays.positions
         if k == n - 1:
@@ -308,7 +329,6 @@ if _AVAILABLE:  # pragma: no branch
         rgba = np.empty(4, np.float32)
         vals = np.empty(4, np.float32)
         E = np.empty(3)
-        n1 = np.float32(psize - 1)
         for i in range(rows.shape[0]):
             n, L, off, ex, ey, ez, qx, qy, qz, _, _ = _ray(
                 rows[i], entry, step, n_all, length_all, offset_all, sd)
@@ -351,30 +371,14 @@ if _AVAILABLE:  # pragma: no branch
                         seg = np.float32(L - (n - 1) * np.float64(sd))
                     else:
                         seg = sd
-                    if seg != plength:
-                        tau = _segment_direct(keys64, cols64, np.float64(d_front),
-                                              np.float64(d), np.float64(seg), ref64,
-                                              substeps, E)
-                        tau = min(tau, 80.0)
+                    if seg != plength:     # (= PreintegrationTable.segments)
+                        tau = min(_segment_direct(keys64, cols64, np.float64(d_front),
+                                                  np.float64(d), np.float64(seg), ref64,
+                                                  substeps, E), 80.0)
                         e0, e1, e2 = E[0], E[1], E[2]
                     else:
-                        pf = _grid_coordinate(d_front, pbreaks, pstarts, pscales, n1)
-                        pb = _grid_coordinate(d, pbreaks, pstarts, pscales, n1)
-                        i0 = min(int(pf), psize - 2)
-                        j0 = min(int(pb), psize - 2)
-                        wf = pf - np.float32(i0)
-                        wb = pb - np.float32(j0)
-                        b00 = i0 * psize + j0
-                        for c in range(4):
-                            v00 = ptable[b00, c]
-                            v01 = ptable[b00 + 1, c]
-                            v10 = ptable[b00 + psize, c]
-                            v11 = ptable[b00 + psize + 1, c]
-                            v0 = v00 + wb * (v01 - v00)
-                            v1 = v10 + wb * (v11 - v10)
-                            vals[c] = v0 + wf * (v1 - v0)
-                        e0, e1, e2 = vals[0], vals[1], vals[2]
-                        tau = max(np.float64(vals[3]), 0.0)
+                        e0, e1, e2, tau = _lookup(d_front, d, ptable, psize, pbreaks,
+                                                  pstarts, pscales, vals)
                     a = -math.expm1(-tau)
                     Cr += T * e0
                     Cg += T * e1
@@ -617,7 +621,6 @@ if _AVAILABLE:  # pragma: no branch
         dens, fxs, fys, fzs, bs = _block_buffers(B + 1)
         vals = np.empty(4, np.float32)
         E = np.empty(3)
-        n1 = np.float32(psize - 1)
         for i in range(rows.shape[0]):
             n, L, off, ex, ey, ez, qx, qy, qz, s_last, seg_last = _ray(
                 rows[i], entry, step, n_all, length_all, offset_all, sd)
@@ -644,30 +647,14 @@ if _AVAILABLE:  # pragma: no branch
                     d_front = dens[j]
                     d = dens[j + 1]
                     seg = seg_last if k + j == n - 1 else sd
-                    if seg != plength:
-                        tau = _segment_direct(keys64, cols64, np.float64(d_front),
-                                              np.float64(d), np.float64(seg), ref64,
-                                              substeps, E)
-                        tau = min(tau, 80.0)
+                    if seg != plength:     # (= PreintegrationTable.segments)
+                        tau = min(_segment_direct(keys64, cols64, np.float64(d_front),
+                                                  np.float64(d), np.float64(seg), ref64,
+                                                  substeps, E), 80.0)
                         e0, e1, e2 = E[0], E[1], E[2]
                     else:
-                        pf = _grid_coordinate(d_front, pbreaks, pstarts, pscales, n1)
-                        pb = _grid_coordinate(d, pbreaks, pstarts, pscales, n1)
-                        i0 = min(int(pf), psize - 2)
-                        j0 = min(int(pb), psize - 2)
-                        wf = pf - np.float32(i0)
-                        wb = pb - np.float32(j0)
-                        b00 = i0 * psize + j0
-                        for c in range(4):
-                            v00 = ptable[b00, c]
-                            v01 = ptable[b00 + 1, c]
-                            v10 = ptable[b00 + psize, c]
-                            v11 = ptable[b00 + psize + 1, c]
-                            v0 = v00 + wb * (v01 - v00)
-                            v1 = v10 + wb * (v11 - v10)
-                            vals[c] = v0 + wf * (v1 - v0)
-                        e0, e1, e2 = vals[0], vals[1], vals[2]
-                        tau = max(np.float64(vals[3]), 0.0)
+                        e0, e1, e2, tau = _lookup(d_front, d, ptable, psize, pbreaks,
+                                                  pstarts, pscales, vals)
                     a = -math.expm1(-tau)
                     Cr += T * e0
                     Cg += T * e1

@@ -413,22 +413,32 @@ def _read_raw(path, dims, dt, gz, report=None):
         if size != need:
             raise _size_error(path, size, dims, dt)
         flat = np.empty(count, dtype=dt)
-        view = memoryview(flat.view(np.uint8))
-        got = 0
-        with open(path, "rb") as f:  # in chunks, so progress is reported and cancel heard
-            while got < need:
-                n = f.readinto(view[got:got + _RAW_CHUNK])
-                if not n:
-                    break
-                got += n
-                if report is not None:
-                    report(got / need)
-        view.release()
+        with open(path, "rb") as f:
+            got = _read_into(f, flat, report)
         if got != need:  # the file shrank under us
             raise _size_error(path, got, dims, dt)
     if not flat.dtype.isnative:
         flat = flat.byteswap().view(flat.dtype.newbyteorder("="))
     return flat.reshape(nz, ny, nx).transpose(2, 1, 0)
+
+
+def _read_into(f, flat, report=None):
+    """Fill ``flat`` from file ``f`` in chunks, so progress is reported and cancel heard;
+    returns the bytes read (fewer than ``flat.nbytes``: the file ended early)."""
+    need = flat.nbytes
+    view = memoryview(flat.view(np.uint8))
+    got = 0
+    try:
+        while got < need:
+            n = f.readinto(view[got:got + _RAW_CHUNK])
+            if not n:
+                break
+            got += n
+            if report is not None:
+                report(got / need)
+    finally:
+        view.release()
+    return got
 
 
 def _read_npy_chunks(path, report):
@@ -445,22 +455,11 @@ def _read_npy_chunks(path, report):
                 return None
             if dt.hasobject:
                 return None
-            count = int(np.prod(shape, dtype=np.int64))
-            need = count * dt.itemsize
-            flat = np.empty(count, dtype=dt)
-            view = memoryview(flat.view(np.uint8))
-            got = 0
-            while got < need:
-                n = f.readinto(view[got:got + _RAW_CHUNK])
-                if not n:
-                    break
-                got += n
-                if report is not None:
-                    report(got / need)
-            view.release()
+            flat = np.empty(int(np.prod(shape, dtype=np.int64)), dtype=dt)
+            got = _read_into(f, flat, report)
     except (OSError, ValueError, EOFError):
         return None
-    if got != need:
+    if got != flat.nbytes:
         return None      # truncated: np.load says so
     return flat.reshape(shape[::-1]).T if fortran else flat.reshape(shape)
 
