@@ -6,7 +6,9 @@ derivative vanishes. To keep whole images affordable the search is pruned: a ray
 first cut at the planes of the 8^3 macrocells, whose precomputed maxima (voxels plus a
 one-voxel apron) bound every trilinear value inside; only the macrocell intervals whose bound
 exceeds the ray's best known value (its largest sample) are cut at voxel-centre planes into
-cubic pieces and solved exactly. Everything is vectorised over rays.
+cubic pieces and solved exactly. Everything is vectorised over rays. With Numba
+(``compiled=True``, which the renderer's Numba engine passes) one compiled walk per ray does the
+same, and also skips a piece whose 8 voxels cannot exceed the ray's best value so far.
 
 >>> from raycast_core.volume import Volume
 >>> vol = Volume(np.array([[[0.0]], [[1.0]], [[0.0]]]))      # 3x1x1: a peak at x = 0
@@ -32,7 +34,7 @@ def _cubic_maxima(volume, o, d, ta, tb):
     return np.clip(_horner(coef, b), 0.0, 1.0).max(axis=1)
 
 
-def ray_maxima(volume, origins, directions, lower=None):
+def ray_maxima(volume, origins, directions, lower=None, compiled=False):
     """Exact maximum density along each ray's chord (float64 (R,); 0 for misses).
 
     Parameters
@@ -43,6 +45,9 @@ def ray_maxima(volume, origins, directions, lower=None):
     lower : ndarray (R,), optional
         A value each ray's maximum is known to reach (its largest sample): it prunes the
         search, and is returned where nothing exceeds it.
+    compiled : bool
+        Walk the cells in the compiled kernel (``_numba._exact_maxima``, the same pieces and
+        cubics one ray at a time); needs Numba.
     """
     o = np.asarray(origins, np.float64).reshape(-1, 3)
     dw = np.asarray(directions, np.float64).reshape(-1, 3)
@@ -51,11 +56,11 @@ def ray_maxima(volume, origins, directions, lower=None):
     best = np.zeros(R) if lower is None else np.asarray(lower, np.float64).copy()
     for s in range(0, R, _RAY_CHUNK):
         sl = slice(s, s + _RAY_CHUNK)
-        best[sl] = _chunk_maxima(volume, o[sl], dw[sl], best[sl])
+        best[sl] = _chunk_maxima(volume, o[sl], dw[sl], best[sl], compiled)
     return best
 
 
-def _chunk_maxima(volume, o, dw, best):
+def _chunk_maxima(volume, o, dw, best, compiled=False):
     oi, di = _to_index(volume, o, dw)
     shape = np.asarray(volume.shape, np.float64)
     t_in, t_out, hit = intersect_box(oi, di, np.zeros(3), shape)
@@ -65,6 +70,13 @@ def _chunk_maxima(volume, o, dw, best):
         return best
     cells = Macrocells.of(volume)
     size = float(cells.size)
+    if compiled:
+        from ._numba import _exact_maxima
+        low, span = float(volume.density_low), float(volume.density_span)
+        lut = (np.arange(256.0) - low) / span if volume.data.dtype == np.uint8 else None
+        _exact_maxima(volume.data, low, span, lut, oi, di, t_in, t_out, rays, cells.max, size,
+                      shape, best)
+        return best
     # macrocell intervals, bounded by the macrocell maxima
     iv, ta, tb = _cut_at_planes(oi[rays], di[rays], t_in[rays], t_out[rays], size, 0.0, shape)
     r = rays[iv]

@@ -485,7 +485,8 @@ def _cast(volume, tf, rays, chunks, settings, kernel, progress, cancel, threads,
             c, o, peak = m.C, m.O, m.value
         if exact_max:
             from .maxima import ray_maxima
-            best = ray_maxima(volume, rays.origins[chunk], rays.directions[chunk], lower=peak)
+            best = ray_maxima(volume, rays.origins[chunk], rays.directions[chunk], lower=peak,
+                              compiled=kernel is not None)
             rgba = tf.premultiplied(best.astype(np.float32))
             c, o = rgba[:, :3], rgba[:, 3]
         return chunk, c, o

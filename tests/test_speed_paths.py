@@ -149,6 +149,32 @@ def test_numba_handles_every_stored_dtype(dtype):
 
 
 @needs_numba
+@pytest.mark.parametrize("dtype, order", [(np.uint8, "C"), (np.uint8, "F"), (np.uint16, "C"),
+                                          (np.float32, "F"), (np.float64, "C")])
+def test_numba_exact_maximum_walk_is_the_numpy_walk_bit_for_bit(dtype, order):
+    """The compiled cell walk (sort-free plane cuts, best-first intervals, the 8-voxel prune)
+    gives each ray's maximum bit for bit as maxima.py's vectorised walk: random rays, and
+    rays along axes, through voxel centres, corners, edges and faces."""
+    from raycast_core.maxima import ray_maxima
+    rng = np.random.default_rng(5)
+    data = rng.random((11, 9, 13)) * (200 if dtype != np.float64 else 1)
+    data[4:7, 3:6, 5:9] *= 0.2                  # a dip: pieces below the best are pruned
+    vol = rc.Volume(np.asarray(data.astype(dtype), order=order))
+    o = rng.normal(size=(400, 3)) * 2.5
+    d = rng.random((400, 3)) - 0.5 - o
+    o = np.vstack([o, [[-3, 0.1, 0.2], [-2, -2, -2], [-1, -1, -3], [0.75, -3, 0.2],
+                       [0.1, 0.2, 0.3], [-3, 5, 0], [-0.5, -0.5, -0.5], [0.0, 0.0, -4.0]]])
+    d = np.vstack([d, [[1, 0, 0], [1, 1, 1], [0, 0, 1], [0, 1, 0], [0.3, -0.2, 1], [1, 0, 0],
+                       [1, 1, 1], [0, 0, 1]]])
+    d = d / np.linalg.norm(d, axis=1, keepdims=True)
+    for lower in (None, rng.random(len(o)) * 0.8):
+        a = ray_maxima(vol, o, d, lower=lower)
+        b = ray_maxima(vol, o, d, lower=lower, compiled=True)
+        np.testing.assert_array_equal(a, b)
+        assert (a > 0).sum() > 100
+
+
+@needs_numba
 @pytest.mark.parametrize("rows", [
     [(0.0, (0, 0, 0, 0)), (0.2, (0, 0, 0, 0)), (0.556, (1, 0, 0, 0.3)), (1.0, (0, 0, 1, 0.7))],
     [(0.0, (0, 0, 0, 0)), (0.3, (1, 0.5, 0, 0.999)), (1.0, (0, 1, 1, 1.0))],    # alpha to 1
