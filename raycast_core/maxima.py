@@ -6,9 +6,9 @@ derivative vanishes. To keep whole images affordable the search is pruned: a ray
 first cut at the planes of the 8^3 macrocells, whose precomputed maxima (voxels plus a
 one-voxel apron) bound every trilinear value inside; only the macrocell intervals whose bound
 exceeds the ray's best known value (its largest sample) are cut at voxel-centre planes into
-cubic pieces and solved exactly. Everything is vectorised over rays. With Numba
-(``compiled=True``, which the renderer's Numba engine passes) one compiled walk per ray does the
-same, and also skips a piece whose 8 voxels cannot exceed the ray's best value so far.
+cubic pieces and solved exactly, except those whose cell's 8 voxels cannot exceed the ray's
+best value. Everything is vectorised over rays. With Numba (``compiled=True``, which the
+renderer's Numba engine passes) one compiled walk per ray does the same.
 
 >>> from raycast_core.volume import Volume
 >>> vol = Volume(np.array([[[0.0]], [[1.0]], [[0.0]]]))      # 3x1x1: a peak at x = 0
@@ -19,7 +19,7 @@ same, and also skips a piece whose 8 voxels cannot exceed the ray's best value s
 
 import numpy as np
 
-from .reference import _cell_cubics, _horner, _piece_bounds
+from .reference import _cell_corners, _cubics, _horner, _piece_bounds
 from .sampling import Macrocells, _cut_at_planes, _to_index, intersect_box
 
 __all__ = ["ray_maxima", "running_maxima"]
@@ -27,11 +27,20 @@ __all__ = ["ray_maxima", "running_maxima"]
 _RAY_CHUNK = 2048
 
 
-def _cubic_maxima(volume, o, d, ta, tb):
-    """Largest clipped density of each cubic piece (one cell of each axis) [ta, tb]."""
-    coef = _cell_cubics(volume, o, d, ta, tb)
-    b = _piece_bounds(coef)
-    return np.clip(_horner(coef, b), 0.0, 1.0).max(axis=1)
+def _cubic_maxima(volume, o, d, ta, tb, floor=None):
+    """Largest clipped density of each cubic piece (one cell of each axis) [ta, tb].
+
+    With ``floor`` (M,), a piece whose cell's 8 voxels (which bound the trilinear values
+    inside, up to rounding: hence the margin) cannot exceed its floor gives -1 instead: its
+    cubic is not needed.
+    """
+    v, fr = _cell_corners(volume, o, d, ta, tb)
+    out = np.full(len(ta), -1.0)
+    keep = slice(None) if floor is None else \
+        np.flatnonzero(v.reshape(8, -1).max(axis=0) + 1e-9 > floor)
+    coef = _cubics(v[..., keep], [f[keep] for f in fr])
+    out[keep] = np.clip(_horner(coef, _piece_bounds(coef)), 0.0, 1.0).max(axis=1)
+    return out
 
 
 def ray_maxima(volume, origins, directions, lower=None, compiled=False):
@@ -97,7 +106,7 @@ def _chunk_maxima(volume, o, dw, best, compiled=False):
         rg = r[grp]
         ip, pa, pb = _cut_at_planes(oi[rg], di[rg], ta[grp], tb[grp], 1.0, 0.5, shape)
         rr = rg[ip]
-        vmax = _cubic_maxima(volume, oi[rr], di[rr], pa, pb)
+        vmax = _cubic_maxima(volume, oi[rr], di[rr], pa, pb, floor=best[rr])
         np.maximum.at(best, rr, vmax)
     return best
 

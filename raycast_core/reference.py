@@ -279,32 +279,41 @@ def ray_segments(volume, origins, directions):
 
 def _cell_cubics(volume, oi, di, ta, tb):
     """The density cubic of each segment (which lies in one cell of every axis)."""
-    M = len(ta)
+    return _cubics(*_cell_corners(volume, oi, di, ta, tb))
+
+
+def _cell_corners(volume, oi, di, ta, tb):
+    """The 8 voxels of each segment's cell, float64 (2, 2, 2, M) by (x, y, z) corner, and
+    per axis the upper voxel's weight across the segment, (M, 2): p + q s for s in [0, 1]."""
     tm = 0.5 * (ta + tb)
-    idx0, idx1, fr = [], [], []
+    idx, fr = [], []
     for a in range(3):
         n = volume.shape[a]
         pm = np.clip(oi[:, a] + tm * di[:, a] - 0.5, 0.0, n - 1)
         i0 = np.clip(np.floor(pm), 0, max(n - 2, 0)).astype(np.intp)
         pa = np.clip(oi[:, a] + ta * di[:, a] - 0.5, 0.0, n - 1) - i0
         pb = np.clip(oi[:, a] + tb * di[:, a] - 0.5, 0.0, n - 1) - i0
-        idx0.append(i0)
-        idx1.append(np.minimum(i0 + 1, n - 1))
-        fr.append(np.column_stack([pa, pb - pa]))   # the weight of the upper voxel, linear in s
+        idx.append((i0, np.minimum(i0 + 1, n - 1)))
+        fr.append(np.column_stack([pa, pb - pa]))
     data = volume.data
     low, span = float(volume.density_low), float(volume.density_span)
+    v = np.empty((2, 2, 2, len(ta)))
+    for i in (0, 1):
+        for j in (0, 1):
+            for k in (0, 1):
+                vox = data[idx[0][i], idx[1][j], idx[2][k]]
+                v[i, j, k] = (vox.astype(np.float64) - low) / span
+    return v, fr
 
-    def v(ix, iy, iz):
-        return (data[ix, iy, iz].astype(np.float64) - low) / span
 
-    X = (idx0[0], idx1[0])
-    Y = (idx0[1], idx1[1])
-    Z = (idx0[2], idx1[2])
+def _cubics(v, fr):
+    """The trilinear cubics (M, 4) of corners ``v`` and weights ``fr`` (of _cell_corners)."""
+    M = v.shape[-1]
     fx, fy, fz = fr
 
     def cx(j, k):
-        a0 = v(X[0], Y[j], Z[k])[:, None]
-        a1 = v(X[1], Y[j], Z[k])[:, None]
+        a0 = v[0, j, k][:, None]
+        a1 = v[1, j, k][:, None]
         return np.column_stack([a0[:, 0], np.zeros(M)]) + _polymul(fx, a1 - a0)
 
     def pad(p, k):

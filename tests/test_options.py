@@ -359,6 +359,24 @@ def test_exact_maximum_of_rays_through_corners_edges_and_faces():
         assert got[i] == pytest.approx(0.0 if m is None else m.density, abs=1e-12)
 
 
+def test_exact_maximum_pruned_by_a_known_lower_value_is_the_larger_of_the_two():
+    """Pieces whose cell cannot beat the value a ray already has are skipped: the result
+    is still max(lower, the exact maximum), ray by ray."""
+    from raycast_core.maxima import ray_maxima
+    rng = np.random.default_rng(4)
+    vol = rc.Volume(rng.random((7, 6, 8)), value_range=(0, 1))
+    o = rng.normal(size=(60, 3)) * 3
+    d = rng.random((60, 3)) * 4 - 2 - o
+    d /= np.linalg.norm(d, axis=1, keepdims=True)
+    exact = np.array([getattr(ref.exact_maximum(vol, o[i], d[i]), "density", 0.0)
+                      for i in range(len(o))])
+    # just below (the cell holding the peak must still be solved) or above the maximum
+    lower = np.where(exact > 0, exact + rng.uniform(-0.02, 0.01, len(o)), 0.0)
+    np.testing.assert_allclose(ray_maxima(vol, o, d, lower=lower), np.maximum(lower, exact),
+                               atol=1e-12)
+    assert (lower < exact - 1e-3).sum() > 10 and (lower > exact).sum() > 5
+
+
 # -- jitter -----------------------------------------------------------------------------------
 def test_jitter_offsets_are_per_ray_deterministic_and_uniform():
     from raycast_core.render import jitter_offsets
