@@ -92,93 +92,134 @@ def peak_memory(volume, tf, camera, settings, engine="numpy"):
     return peak, max(0, rss1 - rss0)
 
 
-def vtk_render(volume, tf_rows, camera, sample_distance, reference_distance=0.1, repeat=3,
-               threads=None, method="accumulate"):
+class VTKScene:
     """VTK's vtkFixedPointVolumeRayCastMapper on the same volume, camera, sample distance and
-    table (colour and scalar opacity per row, opacity unit distance = the reference distance,
-    linear interpolation, no shading), off screen; ``method`` accumulate (VTK's composite
-    blend) or maximum (its maximum intensity blend).
+    table as ours (colour and scalar opacity per row, opacity unit distance = the reference
+    distance, linear interpolation, no shading), off screen; ``method`` accumulate (VTK's
+    composite blend) or maximum (its maximum intensity blend). Set up once (one warm-up
+    frame builds VTK's tables and space-leaping structure); :meth:`frame` times a frame.
 
-    Returns ``(seconds per frame (best of repeat, after one warm-up frame), RGB image
-    float32 (H, W, 3))`` or None when vtk is not installed.
+    Raises ImportError when vtk is not installed.
     """
-    try:
+
+    def __init__(self, volume, tf_rows, camera, sample_distance, reference_distance=0.1,
+                 threads=None, method="accumulate"):
+        if method not in ("accumulate", "maximum"):
+            raise ValueError(f"VTK is timed for accumulate and maximum; got {method!r}")
         import vtk
         from vtk.util import numpy_support
+        self._vtk, self._np = vtk, numpy_support
+        nx, ny, nz = volume.shape
+        img = vtk.vtkImageData()
+        img.SetDimensions(nx, ny, nz)
+        h = volume.half_extent
+        spacing = 2.0 * h / np.asarray(volume.shape, np.float64)
+        img.SetSpacing(*spacing)
+        img.SetOrigin(*(-h + 0.5 * spacing))   # VTK's points are our voxel centres
+        flat = np.ascontiguousarray(volume.data.transpose(2, 1, 0)).ravel()   # x fastest
+        arr = numpy_support.numpy_to_vtk(
+            flat, deep=True, array_type=numpy_support.get_vtk_array_type(flat.dtype))
+        img.GetPointData().SetScalars(arr)
+        lo, span = volume.density_low, volume.density_span
+        ctf = vtk.vtkColorTransferFunction()
+        otf = vtk.vtkPiecewiseFunction()
+        for dens, (r, g, b, a) in tf_rows:
+            ctf.AddRGBPoint(lo + dens * span, r, g, b)
+            otf.AddPoint(lo + dens * span, a)
+        prop = vtk.vtkVolumeProperty()
+        prop.SetColor(ctf)
+        prop.SetScalarOpacity(otf)
+        prop.SetInterpolationTypeToLinear()
+        prop.ShadeOff()
+        prop.SetScalarOpacityUnitDistance(reference_distance)
+        mapper = vtk.vtkFixedPointVolumeRayCastMapper()
+        mapper.SetInputData(img)
+        mapper.SetAutoAdjustSampleDistances(0)
+        mapper.SetSampleDistance(sample_distance)
+        mapper.SetInteractiveSampleDistance(sample_distance)
+        mapper.SetNumberOfThreads(threads or os.cpu_count() or 1)
+        if method == "maximum":
+            mapper.SetBlendModeToMaximumIntensity()
+        self._volume = vol = vtk.vtkVolume()
+        vol.SetMapper(mapper)
+        vol.SetProperty(prop)
+        if not np.allclose(volume.matrix, np.eye(4)):
+            m = vtk.vtkMatrix4x4()
+            for i in range(4):
+                for j in range(4):
+                    m.SetElement(i, j, float(volume.matrix[i, j]))
+            vol.SetUserMatrix(m)
+        ren = vtk.vtkRenderer()
+        ren.AddVolume(vol)
+        ren.SetBackground(0, 0, 0)
+        self._win = win = vtk.vtkRenderWindow()
+        win.SetOffScreenRendering(1)
+        win.AddRenderer(ren)
+        win.SetSize(camera.width, camera.height)
+        cam = ren.GetActiveCamera()
+        forward = -camera.rotation[:, 2]
+        cam.SetPosition(*camera.position)
+        cam.SetFocalPoint(*(camera.position + forward))
+        cam.SetViewUp(*camera.rotation[:, 1])
+        # VTK's view angle is vertical; ours is horizontal
+        vfov = 2.0 * np.degrees(np.arctan(camera.screen_half_width * camera.height
+                                          / camera.width))
+        cam.SetViewAngle(vfov)
+        ren.ResetCameraClippingRange()
+        self._shape = (camera.height, camera.width)
+        win.Render()   # warm-up
+
+    def frame(self):
+        """Seconds to render one frame (the volume marked modified, so it is recast)."""
+        self._volume.Modified()
+        t0 = time.perf_counter()
+        self._win.Render()
+        return time.perf_counter() - t0
+
+    def image(self):
+        """The last frame: RGB float32 (H, W, 3), row 0 at the top."""
+        grab = self._vtk.vtkWindowToImageFilter()
+        grab.SetInput(self._win)
+        grab.Update()
+        out = self._np.vtk_to_numpy(grab.GetOutput().GetPointData().GetScalars())
+        return out.reshape(*self._shape, -1)[::-1, :, :3].astype(np.float32) / 255.0
+
+    def close(self):
+        self._win.Finalize()
+
+
+def vtk_render(volume, tf_rows, camera, sample_distance, reference_distance=0.1, repeat=3,
+               threads=None, method="accumulate"):
+    """Time :class:`VTKScene`: ``(seconds per frame (best of repeat, after one warm-up
+    frame), RGB image float32 (H, W, 3))``, or None when vtk is not installed."""
+    try:
+        scene = VTKScene(volume, tf_rows, camera, sample_distance, reference_distance,
+                         threads, method)
     except ImportError:
         return None
-    nx, ny, nz = volume.shape
-    img = vtk.vtkImageData()
-    img.SetDimensions(nx, ny, nz)
-    h = volume.half_extent
-    spacing = 2.0 * h / np.asarray(volume.shape, np.float64)
-    img.SetSpacing(*spacing)
-    img.SetOrigin(*(-h + 0.5 * spacing))   # VTK's points are our voxel centres
-    flat = np.ascontiguousarray(volume.data.transpose(2, 1, 0)).ravel()   # x fastest
-    arr = numpy_support.numpy_to_vtk(flat, deep=True,
-                                     array_type=numpy_support.get_vtk_array_type(flat.dtype))
-    img.GetPointData().SetScalars(arr)
-    lo, span = volume.density_low, volume.density_span
-    ctf = vtk.vtkColorTransferFunction()
-    otf = vtk.vtkPiecewiseFunction()
-    for dens, (r, g, b, a) in tf_rows:
-        ctf.AddRGBPoint(lo + dens * span, r, g, b)
-        otf.AddPoint(lo + dens * span, a)
-    prop = vtk.vtkVolumeProperty()
-    prop.SetColor(ctf)
-    prop.SetScalarOpacity(otf)
-    prop.SetInterpolationTypeToLinear()
-    prop.ShadeOff()
-    prop.SetScalarOpacityUnitDistance(reference_distance)
-    mapper = vtk.vtkFixedPointVolumeRayCastMapper()
-    mapper.SetInputData(img)
-    mapper.SetAutoAdjustSampleDistances(0)
-    mapper.SetSampleDistance(sample_distance)
-    mapper.SetInteractiveSampleDistance(sample_distance)
-    mapper.SetNumberOfThreads(threads or os.cpu_count() or 1)
-    if method == "maximum":
-        mapper.SetBlendModeToMaximumIntensity()
-    elif method != "accumulate":
-        raise ValueError(f"VTK is timed for accumulate and maximum; got {method!r}")
-    vol = vtk.vtkVolume()
-    vol.SetMapper(mapper)
-    vol.SetProperty(prop)
-    if not np.allclose(volume.matrix, np.eye(4)):
-        m = vtk.vtkMatrix4x4()
-        for i in range(4):
-            for j in range(4):
-                m.SetElement(i, j, float(volume.matrix[i, j]))
-        vol.SetUserMatrix(m)
-    ren = vtk.vtkRenderer()
-    ren.AddVolume(vol)
-    ren.SetBackground(0, 0, 0)
-    win = vtk.vtkRenderWindow()
-    win.SetOffScreenRendering(1)
-    win.AddRenderer(ren)
-    win.SetSize(camera.width, camera.height)
-    cam = ren.GetActiveCamera()
-    forward = -camera.rotation[:, 2]
-    cam.SetPosition(*camera.position)
-    cam.SetFocalPoint(*(camera.position + forward))
-    cam.SetViewUp(*camera.rotation[:, 1])
-    # VTK's view angle is vertical; ours is horizontal
-    vfov = 2.0 * np.degrees(np.arctan(camera.screen_half_width * camera.height / camera.width))
-    cam.SetViewAngle(vfov)
-    ren.ResetCameraClippingRange()
-    win.Render()   # warm-up: builds VTK's tables and space-leaping structure
-    best = np.inf
-    for _ in range(max(1, repeat)):
-        vol.Modified()
-        t0 = time.perf_counter()
-        win.Render()
-        best = min(best, time.perf_counter() - t0)
-    grab = vtk.vtkWindowToImageFilter()
-    grab.SetInput(win)
-    grab.Update()
-    out = numpy_support.vtk_to_numpy(grab.GetOutput().GetPointData().GetScalars())
-    out = out.reshape(camera.height, camera.width, -1)[::-1, :, :3].astype(np.float32) / 255.0
-    win.Finalize()
-    return best, out
+    try:
+        best = min(scene.frame() for _ in range(max(1, repeat)))
+        return best, scene.image()
+    finally:
+        scene.close()
+
+
+def paired_ratios(ours, theirs, pairs):
+    """Our frame time over theirs, frame by frame in alternation: ``ours()`` and ``theirs()``
+    each render one frame and return its seconds. Alternating cancels the slow drifts of a
+    shared machine that timing one side after the other picks up. Returns (pairs,) floats.
+    """
+    ratios = []
+    for i in range(pairs):
+        # who goes first alternates too (ABBA), so neither side always follows the other
+        if i % 2 == 0:
+            a = ours()
+            b = theirs()
+        else:
+            b = theirs()
+            a = ours()
+        ratios.append(a / b)
+    return np.array(ratios)
 
 
 def load_time(shape=(256, 256, 128), repeat=3):
@@ -253,6 +294,25 @@ def main(args):
               f"{diff.mean():.4f} mean, {diff.max():.3f} max)")
     if not vtk_results and ("accumulate" in args.methods or "maximum" in args.methods):
         print("VTK:     not installed (pip install vtk, the bench extra): not timed")
+    pairs = getattr(args, "pairs", 0)
+    if vtk_results and pairs > 0:
+        print(f"alternated with VTK frame by frame ({pairs} pairs; our time over VTK's):")
+        for method in vtk_results:
+            scene = VTKScene(vol, BENCH_TF, cam, sd, threads=args.threads, method=method)
+            try:
+                for e in engines:
+                    s = Settings(sample_distance=sd, method=method)
+
+                    def ours():
+                        t0 = time.perf_counter()
+                        render(vol, tf, cam, s, threads=args.threads, engine=e)
+                        return time.perf_counter() - t0
+
+                    r = paired_ratios(ours, scene.frame, pairs)
+                    print(f"  {method:<12}{e:<8}median {np.median(r):.2f}x, range "
+                          f"{r.min():.2f}-{r.max():.2f}x")
+            finally:
+                scene.close()
     if "numba" in engines:
         worst = max(float(np.abs(images["numba"][m] - images["numpy"][m]).max())
                     for m in images["numpy"])

@@ -369,8 +369,22 @@ def build_parser():
     b.add_argument("--methods", nargs="+", choices=METHODS, default=list(METHODS))
     b.add_argument("--options", action="store_true",
                    help="speed: also time pre-integrated accumulate and the exact maximum")
+    b.add_argument("--pairs", type=_count, default=5,
+                   help="speed, with vtk installed: frames of ours and VTK's alternated, "
+                        "for the ratio of the two (default 5; 0: none)")
     b.set_defaults(func=cmd_bench)
     return p
+
+
+def _count(text):
+    """argparse type: a whole number, 0 or more."""
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a whole number, got {text!r}") from None
+    if value < 0:
+        raise argparse.ArgumentTypeError(f"must be 0 or more, got {value}")
+    return value
 
 
 def main(argv=None):

@@ -232,4 +232,15 @@ def test_bench_speed_prints_a_row_per_method_and_option(sandbox):
         assert re.search(rf"^{label}\s+numpy\s+\d", r.stdout, re.M), (label, r.stdout)
     assert not re.search(r"^average\s", r.stdout, re.M)      # only the methods asked for
     assert "peak memory" in r.stdout and "load 256x256x128" in r.stdout
+    import importlib.util
+    if importlib.util.find_spec("vtk") is not None:
+        # accumulate alternated with VTK's frames, per engine
+        assert re.search(r"^  accumulate\s+numpy\s+median \d+\.\d\dx, range", r.stdout, re.M)
     assert_nothing_else_written(sandbox)
+
+
+@pytest.mark.parametrize("value", ["-1", "two"])
+def test_bench_pairs_must_be_a_whole_number(sandbox, value):
+    r = run_cli(sandbox, "bench", "speed", "--pairs", value)
+    assert r.returncode == 2 and "--pairs" in r.stderr and value in r.stderr
+    assert "Traceback" not in r.stderr

@@ -301,6 +301,22 @@ def test_numba_and_numpy_rays_stop_at_the_same_sample():
             np.testing.assert_allclose(a, b, atol=1e-6, rtol=0)
 
 
+def test_paired_ratios_alternate_who_goes_first():
+    """bench speed's alternated timing: ours / theirs per pair, ABBA order."""
+    from raycast_core import bench
+    calls = []
+
+    def side(name, seconds):
+        def frame():
+            calls.append(name)
+            return seconds[len([c for c in calls if c == name]) - 1]
+        return frame
+
+    r = bench.paired_ratios(side("ours", [2.0, 3.0, 1.0]), side("vtk", [1.0, 2.0, 4.0]), 3)
+    np.testing.assert_array_equal(r, [2.0, 1.5, 0.25])
+    assert calls == ["ours", "vtk", "vtk", "ours", "ours", "vtk"]
+
+
 @pytest.mark.skipif(importlib.util.find_spec("vtk") is None, reason="vtk is not installed")
 @pytest.mark.parametrize("method", ["accumulate", "maximum"])
 def test_vtk_reference_renders_the_same_scene(method):
