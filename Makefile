@@ -1,12 +1,16 @@
 # Two commands for a newcomer on a fresh machine with Python 3.11:
 #   make demo   - create .venv (pinned), run the main job on a built-in dataset, images in out/
 #   make test   - create .venv if needed and run the tests
+# and for the optional extras: make test-fast (the core tests with Numba and VTK, .venv-fast)
 PYTHON ?= python3.11
 VENV   := .venv
 PY     := $(VENV)/bin/python
 STAMP  := $(VENV)/.installed
+FAST_VENV  := .venv-fast
+FAST_PY    := $(FAST_VENV)/bin/python
+FAST_STAMP := $(FAST_VENV)/.installed
 
-.PHONY: demo test bench clean
+.PHONY: demo test test-fast bench clean
 
 $(STAMP): requirements.lock pyproject.toml
 	@command -v $(PYTHON) >/dev/null 2>&1 || { echo "error: $(PYTHON) not found (this project needs Python 3.11; set PYTHON=...)"; exit 1; }
@@ -22,11 +26,24 @@ demo: $(STAMP)
 test: $(STAMP)
 	$(PY) -m pytest -q
 
+$(FAST_STAMP): requirements-fast.lock pyproject.toml
+	@command -v $(PYTHON) >/dev/null 2>&1 || { echo "error: $(PYTHON) not found (this project needs Python 3.11; set PYTHON=...)"; exit 1; }
+	$(PYTHON) -m venv $(FAST_VENV)
+	$(FAST_PY) -m pip install -q --upgrade pip
+	$(FAST_PY) -m pip install -q -r requirements-fast.lock
+	$(FAST_PY) -m pip install -q --no-deps -e .
+	@touch $(FAST_STAMP)
+
+# the core's tests again with the optional extras installed: every render then runs the
+# compiled kernels (engine "auto"), their tests against the NumPy path run, and VTK's scene
+test-fast: $(FAST_STAMP)
+	$(FAST_PY) -m pytest -q tests --ignore=tests/addon
+
 bench: $(STAMP)
 	$(PY) -m raycast_core bench
 
 clean:
-	rm -rf $(VENV) out dist .pytest_cache
+	rm -rf $(VENV) $(FAST_VENV) out dist .pytest_cache
 
 # The extension zip (dist/virtual_ray_caster-<version>.zip), validated by Blender's validator.
 # The real-GUI test (as root): Blender 4.3 + Xvfb in a Debian 13 chroot, see tools/ui/README.md.
