@@ -38,7 +38,7 @@ import threading
 
 import numpy as np
 
-__all__ = ["available", "kernel_for"]
+__all__ = ["available", "kernel_for", "unsupported"]
 
 try:  # pragma: no cover - depends on the environment
     if os.environ.get("RAYCAST_NO_NUMBA"):
@@ -60,6 +60,17 @@ METHOD_IDS = {"accumulate": 0, "average": 1, "maximum": 2, "first": 3}
 
 
 _U8 = np.arange(256, dtype=np.float32)   # uint8 -> float32 (the same values as a conversion)
+
+
+def unsupported(volume):
+    """Why the kernels cannot read ``volume``'s stored data, or "" when they can: Numba takes
+    neither float16 nor non-native byte order (the NumPy path takes both, unconverted)."""
+    dt = volume.data.dtype
+    if not dt.isnative:
+        return f"the compiled kernels need native byte order; the volume is {dt.str}"
+    if dt == np.float16:
+        return "the compiled kernels do not take float16 volumes"
+    return ""
 
 
 def kernel_for(settings):

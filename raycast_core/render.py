@@ -449,7 +449,7 @@ def render_rays(volume, tf, origins, directions, settings=None, progress=None, c
     Numba is installed) or None / 'auto' (numba when available, else numpy).
     """
     settings = settings or Settings()
-    kernel = _engine(engine, settings)
+    kernel = _engine(engine, settings, volume)
     rays = _Rays(volume, origins, directions, settings)
     hits = np.flatnonzero(rays.hit)
     # neighbouring rays share cache lines of the volume: chunk in image order
@@ -525,7 +525,7 @@ def _cast(volume, tf, rays, chunks, settings, kernel, progress, cancel, threads,
 ENGINES = ("auto", "numpy", "numba")
 
 
-def _engine(engine, settings):
+def _engine(engine, settings, volume):
     """The compiled kernel to use, or None for the NumPy path."""
     engine = engine or os.environ.get("RAYCAST_ENGINE") or "auto"
     if engine not in ENGINES:
@@ -538,6 +538,11 @@ def _engine(engine, settings):
             raise RuntimeError("engine='numba' needs Numba (pip install numba); "
                                "the NumPy path needs nothing")
         return None
+    why = _numba.unsupported(volume)
+    if why:
+        if engine == "numba":
+            raise ValueError(f"engine='numba': {why}; use engine='numpy' or convert the data")
+        return None   # auto: the NumPy path takes every dtype
     return _numba.kernel_for(settings)
 
 
@@ -570,7 +575,7 @@ def render(volume, tf, camera, settings=None, progress=None, cancel=None, thread
     """
     settings = settings or Settings()
     s = settings.supersampling
-    kernel = _engine(engine, settings)
+    kernel = _engine(engine, settings, volume)
     if kernel is not None:
         # compiled: each worker makes its chunk's rays itself, so the set-up runs in parallel
         from . import _numba

@@ -136,7 +136,8 @@ def test_numba_gives_the_numpy_image(options, tf):
 
 
 @needs_numba
-@pytest.mark.parametrize("dtype", [np.uint8, np.uint16, np.int16, np.float32, np.float64])
+@pytest.mark.parametrize("dtype", [np.uint8, np.uint16, np.int16, np.float32, np.float64,
+                                   np.int8, np.uint32, np.int64])
 def test_numba_handles_every_stored_dtype(dtype):
     base = corner_blobs(20).data.astype(np.float64) / 255
     data = (base * 1000 - (300 if dtype == np.int16 else 0)).astype(dtype)
@@ -146,6 +147,22 @@ def test_numba_handles_every_stored_dtype(dtype):
         np.testing.assert_allclose(rc.render(vol, CLEAR_LOW, camera(8, 8), s, engine="numba"),
                                    rc.render(vol, CLEAR_LOW, camera(8, 8), s, engine="numpy"),
                                    atol=1e-6)
+
+
+@pytest.mark.parametrize("dtype", [">u2", ">f4", "f2"])
+def test_data_the_kernels_cannot_read_renders_on_the_numpy_path(dtype):
+    """Big-endian and float16 volumes (kept as stored): 'auto' gives the NumPy image;
+    asking for Numba names the problem."""
+    data = (corner_blobs(16).data.astype(np.float64) * 3).astype(dtype)
+    vol = rc.Volume(data)
+    for method in ("accumulate", "maximum"):
+        s = rc.Settings(method=method, sample_distance=0.03, exact_maximum=method == "maximum")
+        np.testing.assert_array_equal(rc.render(vol, CLEAR_LOW, camera(8, 8), s),
+                                      rc.render(vol, CLEAR_LOW, camera(8, 8), s,
+                                                engine="numpy"))
+    if _numba.available():
+        with pytest.raises(ValueError, match="engine='numba'.*(byte order|float16)"):
+            rc.render(vol, CLEAR_LOW, camera(8, 8), rc.Settings(), engine="numba")
 
 
 @needs_numba
