@@ -45,7 +45,7 @@ from typing import NamedTuple, Optional
 import numpy as np
 from numpy.polynomial import legendre as _leg
 
-from .sampling import _cut_at_planes, _to_index, intersect_box
+from .sampling import _cut_at_planes, _group_order, _to_index, intersect_box
 from .settings import Settings
 
 __all__ = ["exact_maximum", "exact_average", "exact_first", "exact_accumulate",
@@ -216,7 +216,7 @@ class Segments:
                 s_parts.append(s)
         seg = np.concatenate(seg_parts)
         s = np.concatenate(s_parts)
-        order = np.lexsort((s, seg))
+        order = _group_order(seg, s)
         seg, s = seg[order], s[order]
         same = seg[1:] == seg[:-1]
         keep = same & (s[1:] > s[:-1])
@@ -576,7 +576,7 @@ def _accumulate(seg, tf, settings, tol=1e-7):
     p, x0, x1, tau, C = _integrate(med, tol)
     if not p.size:
         return C_out, O_out, t_end
-    order = np.lexsort((x0, p))
+    order = _group_order(p, x0)
     p, x0, x1, tau, C = p[order], x0[order], x1[order], tau[order], C[order]
     ray = med.seg.ray[p]
     starts = _group_starts(ray, R)

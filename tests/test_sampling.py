@@ -233,3 +233,12 @@ def test_lengths_sum_to_the_chord_and_midpoints_sit_in_their_segments():
     np.testing.assert_allclose(t, starts + lengths / 2, atol=1e-12)
     np.testing.assert_allclose(lengths[:-1], sd, atol=1e-12)
     assert 0 < lengths[-1] <= sd + 1e-12
+
+
+def test_group_order_is_lexsort_with_ties_and_runs():
+    from raycast_core.sampling import _group_order
+    rng = np.random.default_rng(8)
+    group = rng.integers(0, 50, 5000)
+    t = np.round(rng.random(5000) * 20, 1)          # many exact ties
+    t[:1000] = np.sort(t[:1000])                     # and sorted runs, as plane cuts give
+    np.testing.assert_array_equal(_group_order(group, t), np.lexsort((t, group)))
