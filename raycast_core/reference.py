@@ -45,7 +45,7 @@ from typing import NamedTuple, Optional
 import numpy as np
 from numpy.polynomial import legendre as _leg
 
-from .sampling import _cut_at_planes, _group_order, _to_index, intersect_box
+from .sampling import _Sampler, _cut_at_planes, _group_order, _to_index, intersect_box
 from .settings import Settings
 
 __all__ = ["exact_maximum", "exact_average", "exact_first", "exact_accumulate",
@@ -286,6 +286,7 @@ def _cell_corners(volume, oi, di, ta, tb):
     """The 8 voxels of each segment's cell, float64 (2, 2, 2, M) by (x, y, z) corner, and
     per axis the upper voxel's weight across the segment, (M, 2): p + q s for s in [0, 1]."""
     tm = 0.5 * (ta + tb)
+    sampler = _Sampler.of(volume)
     idx, fr = [], []
     for a in range(3):
         n = volume.shape[a]
@@ -293,15 +294,17 @@ def _cell_corners(volume, oi, di, ta, tb):
         i0 = np.clip(np.floor(pm), 0, max(n - 2, 0)).astype(np.intp)
         pa = np.clip(oi[:, a] + ta * di[:, a] - 0.5, 0.0, n - 1) - i0
         pb = np.clip(oi[:, a] + tb * di[:, a] - 0.5, 0.0, n - 1) - i0
-        idx.append((i0, np.minimum(i0 + 1, n - 1)))
+        # flat element offsets into the stored data (a take is ~3x a 3-D fancy index)
+        st = sampler.strides[a]
+        idx.append((i0 * st, np.minimum(i0 + 1, n - 1) * st))
         fr.append(np.column_stack([pa, pb - pa]))
-    data = volume.data
     low, span = float(volume.density_low), float(volume.density_span)
     v = np.empty((2, 2, 2, len(ta)))
     for i in (0, 1):
         for j in (0, 1):
+            yz = idx[0][i] + idx[1][j]
             for k in (0, 1):
-                vox = data[idx[0][i], idx[1][j], idx[2][k]]
+                vox = sampler.flat.take(yz + idx[2][k])
                 v[i, j, k] = (vox.astype(np.float64) - low) / span
     return v, fr
 
