@@ -87,6 +87,14 @@ if _AVAILABLE:  # pragma: no branch
     _opts = dict(nogil=True, cache=True, fastmath=False, error_model="numpy")
     _inline = dict(_opts, inline="always")
 
+    from ._simd import TABLE_LANES as _LANES
+    from ._simd import table_block as _table_block
+    from ._simd import vector_table_ok
+
+    # the accumulate kernel's table step in 16-lane vectors where the CPU has AVX-512
+    # (RAYCAST_NO_SIMD=1: the scalar loop; the tests compare the two)
+    _VEC_TABLE = vector_table_ok() and not os.environ.get("RAYCAST_NO_SIMD")
+
     @njit(**_inline)
     def _density(flat, sx, sy, sz, nx, ny, nz, low, span, scale_low, scale_span, ux, uy, uz):
         # = sampling._Sampler.at, in the same float32 order
@@ -515,7 +523,8 @@ if _AVAILABLE:  # pragma: no branch
     @njit(**_inline)
     def _block_buffers(B):
         # dens, fxs, fys, fzs, bs of _block_densities
-        return (np.empty(B, np.float32), np.empty(B, np.float32), np.empty(B, np.float32),
+        # zeroed: the vector table step (_simd) reads all lanes, also past a short block
+        return (np.zeros(B, np.float32), np.empty(B, np.float32), np.empty(B, np.float32),
                 np.empty(B, np.float32), np.empty(B, np.uint64))
 
     @njit(**_inline)
@@ -532,7 +541,7 @@ if _AVAILABLE:  # pragma: no branch
 
     @njit(**_inline)
     def _block_densities(flat, lut, geo, k, nb, n, off, sd, s_last, ex, ey, ez, qx, qy, qz, low,
-                         span, fxs, fys, fzs, bs, dens):
+                         span, fxs, fys, fzs, bs, dens, cv):
         # densities of samples k .. k + nb - 1 of one ray into dens[:nb], as
         # sampling._Sampler.at: two loops without branches or carried dependencies
         # (positions, cells and fractions; the 8 corners and the trilinear lerps), so the
@@ -555,13 +564,35 @@ if _AVAILABLE:  # pragma: no branch
             fys[j] = py - np.float32(iy)
             fzs[j] = pz - np.float32(iz)
             bs[j] = np.uint64(ix * sx + iy * sy + iz * sz)
+        if cv is not None:
+            # the stored corners first, then the lerps in a loop of their own (which LLVM
+            # vectorises): faster in accumulate, slower in _reduce, which passes None
+            for j in range(nb):
+                b0 = bs[j]
+                cv[0, j] = flat[b0]
+                cv[1, j] = flat[b0 + dx]
+                cv[2, j] = flat[b0 + dy]
+                cv[3, j] = flat[b0 + dxy]
+                cv[4, j] = flat[b0 + dz]
+                cv[5, j] = flat[b0 + dxz]
+                cv[6, j] = flat[b0 + dyz]
+                cv[7, j] = flat[b0 + dxyz]
         for j in range(nb):
-            b0 = bs[j]
             fx = fxs[j]
             fy = fys[j]
             fz = fzs[j]
-            if lut is not None:
+            if cv is not None:
+                v000 = np.float32(cv[0, j])
+                v100 = np.float32(cv[1, j])
+                v010 = np.float32(cv[2, j])
+                v110 = np.float32(cv[3, j])
+                v001 = np.float32(cv[4, j])
+                v101 = np.float32(cv[5, j])
+                v011 = np.float32(cv[6, j])
+                v111 = np.float32(cv[7, j])
+            elif lut is not None:
                 # uint8: a table load instead of an int-to-float conversion (the same value)
+                b0 = bs[j]
                 v000 = lut[flat[b0]]
                 v100 = lut[flat[b0 + dx]]
                 v010 = lut[flat[b0 + dy]]
@@ -571,6 +602,7 @@ if _AVAILABLE:  # pragma: no branch
                 v011 = lut[flat[b0 + dyz]]
                 v111 = lut[flat[b0 + dxyz]]
             else:
+                b0 = bs[j]
                 v000 = np.float32(flat[b0])
                 v100 = np.float32(flat[b0 + dx])
                 v010 = np.float32(flat[b0 + dy])
@@ -610,7 +642,7 @@ if _AVAILABLE:  # pragma: no branch
             while k < stop:
                 nb = min(B, stop - k)
                 _block_densities(flat, lut, geo, k, nb, n, off, sd, s_last, ex, ey, ez, qx, qy, qz,
-                                 low, span, fxs, fys, fzs, bs, dens)
+                                 low, span, fxs, fys, fzs, bs, dens, None)
                 if method == 1:
                     for j in range(nb):
                         seg = seg_last if k + j == n - 1 else sd
@@ -659,7 +691,7 @@ if _AVAILABLE:  # pragma: no branch
                         continue
                 nb = min(B, stop - k)
                 _block_densities(flat, lut, geo, k - 1, nb + 1, n, off, sd, s_last, ex, ey, ez,
-                                 qx, qy, qz, low, span, fxs, fys, fzs, bs, dens)
+                                 qx, qy, qz, low, span, fxs, fys, fzs, bs, dens, None)
                 for j in range(nb):
                     d_front = dens[j]
                     d = dens[j + 1]
@@ -692,7 +724,7 @@ if _AVAILABLE:  # pragma: no branch
                     keys, wsc, base, delta, entry, step, n_all, length_all, offset_all,
                     rows, k_first, k_last, sd, cutoff_tol, correction, ref,
                     use_skip, dist, m0, m1, m2, msize, otable, use_box, box_lo, box_hi,
-                    C_out, O_out):
+                    vec_table, C_out, O_out):
         # accumulate without pre-integration: the samples of _march (same float32
         # positions, densities and table values) in blocks of _BLOCK samples per ray, each
         # a few short loops without carried dependencies (positions, cell offsets and
@@ -733,11 +765,22 @@ if _AVAILABLE:  # pragma: no branch
         ot = otable.ravel()
         uP = np.uint64(P)
         dens, fxs, fys, fzs, bs = _block_buffers(B)
-        los = np.empty(B, np.int64)
+        cv = np.empty((8, B), flat.dtype)
+        los = np.zeros(B, np.int64)
         ops = np.empty(B, np.float64)
         cr = np.empty(B, np.float32)
         cg = np.empty(B, np.float32)
         cb = np.empty(B, np.float32)
+        # the vector table step (_simd.table_block): the same parameters, row p holding
+        # parameter p of every interval, and its per-lane outputs
+        vec = vec_table and use_table and B == _LANES and K <= _LANES
+        vtab = np.zeros(P * _LANES, np.float32)
+        for q in range(K if vec else 0):
+            for p in range(P):
+                vtab[p * _LANES + q] = par[q * P + p]
+        alphas = np.zeros(_LANES, np.float32)
+        t0s = np.zeros(_LANES, np.int64)
+        gfs = np.zeros(_LANES, np.float64)
         for i in range(rows.shape[0]):
             n, L, off, ex, ey, ez, qx, qy, qz, s_last, seg_last = _ray(
                 rows[i], entry, step, n_all, length_all, offset_all, sd)
@@ -773,7 +816,7 @@ if _AVAILABLE:  # pragma: no branch
                 nb = min(B, stop - k)
                 # 1. positions and trilinear densities (as sampling._Sampler.at)
                 _block_densities(flat, lut, geo, k, nb, n, off, sd, s_last, ex, ey, ez, qx, qy, qz,
-                                 low, span, fxs, fys, fzs, bs, dens)
+                                 low, span, fxs, fys, fzs, bs, dens, cv)
                 los[:nb] = 0
                 # 2. the table interval of each density, as TransferFunction.channels
                 for q in range(1, K):
@@ -781,7 +824,16 @@ if _AVAILABLE:  # pragma: no branch
                     for j in range(nb):
                         los[j] += dens[j] >= kq
                 # 3. weight, opacity (corrected) and colour of each sample
-                if use_table:
+                if vec:
+                    # weights, alphas, colours and table positions of all lanes at once,
+                    # then the opacity table's interpolation per sample
+                    _table_block(dens, los, vtab, Mf, uMm1, uM1, alphas, cr, cg, cb, t0s, gfs)
+                    for j in range(nb):
+                        t0 = t0s[j]
+                        o0 = ot[t0]
+                        o = o0 + (ot[t0 + 1] - o0) * gfs[j]
+                        ops[j] = o if alphas[j] != zero else 0.0
+                elif use_table:
                     # full-length samples (all but a ray's last) interpolate the opacity
                     # table: one branch-free loop, the last sample fixed after it
                     for j in range(nb):
@@ -799,14 +851,14 @@ if _AVAILABLE:  # pragma: no branch
                         cr[j] = par[pl + np.uint64(5)] * w + par[pl + np.uint64(4)]
                         cg[j] = par[pl + np.uint64(7)] * w + par[pl + np.uint64(6)]
                         cb[j] = par[pl + np.uint64(9)] * w + par[pl + np.uint64(8)]
-                    if k + nb == n:
-                        j = nb - 1
-                        pl = np.uint64(los[j]) * uP
-                        w = (dens[j] - par[pl]) * par[pl + np.uint64(1)]
-                        w = min(max(w, zero), one)
-                        alpha = par[pl + np.uint64(3)] * w + par[pl + np.uint64(2)]
-                        o = _corrected(alpha, los[j], w, seg_last, sd, ref, ot, M, use_table)
-                        ops[j] = o if alpha != zero else 0.0
+                if use_table and k + nb == n:
+                    j = nb - 1
+                    pl = np.uint64(los[j]) * uP
+                    w = (dens[j] - par[pl]) * par[pl + np.uint64(1)]
+                    w = min(max(w, zero), one)
+                    alpha = par[pl + np.uint64(3)] * w + par[pl + np.uint64(2)]
+                    o = _corrected(alpha, los[j], w, seg_last, sd, ref, ot, M, use_table)
+                    ops[j] = o if alpha != zero else 0.0
                 for j in range(nb if not use_table else 0):
                     d = dens[j]
                     pl = np.uint64(los[j]) * uP
@@ -1177,7 +1229,7 @@ class _Kernel:
             _accumulate(*vol, *a["table"], rays.entry, rays.step, rays.n, rays.length,
                         rays.offset, chunk, k_first, k_last, a["sd"], a["cutoff"],
                         a["correction"], a["ref"], *a["skip"], a["otable"], a["use_box"],
-                        a["box_lo"], a["box_hi"], C, O)
+                        a["box_lo"], a["box_hi"], a["vec_table"], C, O)
         else:
             _march(*vol, *a["table"], rays.entry, rays.step, rays.n, rays.length, rays.offset,
                    chunk, k_first, k_last, a["method"], a["sd"], a["cutoff"], a["Y"],
@@ -1248,4 +1300,5 @@ def _arguments(volume, tf, settings, skip):
         preint=(settings.preintegrating, *grid, np.float32(plength), keys64, cols64,
                 int(substeps), float(settings.reference_distance)),
         otable=opacity_table(tf, sd, settings.reference_distance),
+        vec_table=_VEC_TABLE,
         hit_c=tf.premultiplied(Y), miss_c=tf.premultiplied(np.float32(0.0)))
