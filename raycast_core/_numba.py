@@ -87,13 +87,111 @@ if _AVAILABLE:  # pragma: no branch
     _opts = dict(nogil=True, cache=True, fastmath=False, error_model="numpy")
     _inline = dict(_opts, inline="always")
 
-    from ._simd import TABLE_LANES as _LANES
-    from ._simd import table_block as _table_block
-    from ._simd import vector_table_ok
+    # -- the table step in 16-lane vectors ----------------------------------------------------
+    # Numba's LLVM turns no lookup by a computed index into vector code, and this CPU's
+    # gathers are no faster than scalar loads. A transfer function has few intervals,
+    # though: with at most 16, each per-interval parameter fits one 16-lane register, and
+    # AVX-512's vpermps looks up 16 samples' intervals in one instruction. _table_block does
+    # _accumulate's table step for a block of 16 samples so, with the same float32 and
+    # float64 operations in the same order (no fused multiply-adds): bit for bit the scalar
+    # loop (tested). Without AVX-512 it is emitted lane by lane (portable, slow) and the
+    # kernel keeps its scalar loop. It lives here, not in a module of its own, because the
+    # kernels' on-disk cache is invalidated by edits to this file only.
+    import llvmlite.binding as _llvm
+    from llvmlite import ir
+    from numba import types as _types
+    from numba.extending import intrinsic
+
+    #: samples per call, and the most table intervals it takes
+    _LANES = 16
+    #: per interval: key, weight scale, alpha base, alpha delta, then base and delta of r, g, b
+    _TABLE_PARAMETERS = 10
+
+    _W = _LANES
+    _F32, _F64, _I32, _I64 = ir.FloatType(), ir.DoubleType(), ir.IntType(32), ir.IntType(64)
+
+    def _vector_table_ok():
+        """True when this CPU has AVX-512 (``vpermps`` on 16 lanes)."""
+        return bool(_llvm.get_host_cpu_features().get("avx512f", False))
+
+    def _lanes(t):
+        return ir.VectorType(t, _W)
+
+    def _lanes_at(context, builder, arrty, arr, t):
+        data = context.make_array(arrty)(context, builder, arr).data
+        return builder.bitcast(data, _lanes(t).as_pointer())
+
+    def _lanes_of(builder, value, t):
+        v = builder.insert_element(ir.Constant(_lanes(t), None), value, ir.Constant(_I32, 0))
+        return builder.shuffle_vector(v, ir.Constant(_lanes(t), None),
+                                      ir.Constant(_lanes(_I32), [0] * _W))
+
+    def _lane_lookup(builder, table, index):
+        """``table[index]`` per lane: vpermps with AVX-512, else lane by lane."""
+        if _vector_table_ok():
+            fnty = ir.FunctionType(_lanes(_F32), [_lanes(_F32), _lanes(_I32)])
+            name = "llvm.x86.avx512.permvar.sf.512"
+            fn = builder.module.globals.get(name) or ir.Function(builder.module, fnty, name=name)
+            return builder.call(fn, [table, index])
+        out = ir.Constant(_lanes(_F32), None)
+        for lane in range(_W):
+            i = builder.extract_element(index, ir.Constant(_I32, lane))
+            i = builder.and_(i, ir.Constant(_I32, _W - 1))
+            out = builder.insert_element(out, builder.extract_element(table, i),
+                                         ir.Constant(_I32, lane))
+        return out
+
+    @intrinsic
+    def _table_block(typingctx, dens, los, vtab, Mf, Mm1, M1, alpha, cr, cg, cb, t0, gf):
+        """For lanes j < 16: the weight w of ``dens[j]`` in its interval ``los[j]``, the table's
+        alpha and colours at w, and the opacity table position: row ``t0[j]`` (interval times
+        M + 1 plus grid step) and fraction ``gf[j]``, exactly as ``_accumulate``'s scalar loop.
+
+        ``vtab`` (10 * 16 float32): parameter p of interval q at ``p * 16 + q``. ``dens``,
+        ``los`` (int64) and the outputs hold 16 lanes each; lanes past a block's end hold earlier
+        (finite, in range) values and give results nobody reads.
+        """
+        sig = _types.void(dens, los, vtab, Mf, Mm1, M1, alpha, cr, cg, cb, t0, gf)
+
+        def codegen(context, builder, sig, args):
+            A = sig.args
+            dens_, los_, vtab_, Mf_, Mm1_, M1_ = args[:6]
+            d = builder.load(_lanes_at(context, builder, A[0], dens_, _F32), align=4)
+            lo = builder.trunc(builder.load(_lanes_at(context, builder, A[1], los_, _I64), align=8),
+                               _lanes(_I32))
+            rows = _lanes_at(context, builder, A[2], vtab_, _F32)
+            P = [_lane_lookup(builder, builder.load(builder.gep(rows, [ir.Constant(_I32, p)]), align=4),
+                         lo) for p in range(_TABLE_PARAMETERS)]
+            zero = ir.Constant(_lanes(_F32), [0.0] * _W)
+            one = ir.Constant(_lanes(_F32), [1.0] * _W)
+            # w = min(max((d - key) * scale, 0), 1), as Numba's max and min select
+            w = builder.fmul(builder.fsub(d, P[0]), P[1])
+            w = builder.select(builder.fcmp_ordered(">", w, zero), w, zero)
+            w = builder.select(builder.fcmp_ordered("<", w, one), w, one)
+            outputs = [builder.fadd(builder.fmul(P[3], w), P[2])]            # alpha
+            for c in range(3):                                                # r, g, b
+                outputs.append(builder.fadd(builder.fmul(P[5 + 2 * c], w), P[4 + 2 * c]))
+            for k, value in enumerate(outputs):
+                builder.store(value, _lanes_at(context, builder, A[6 + k], args[6 + k], _F32),
+                              align=4)
+            # the opacity table's grid step (below M) and the fraction past it
+            g = builder.fmul(w, _lanes_of(builder, Mf_, _F32))
+            gi = builder.fptoui(g, _lanes(_I32))
+            top = _lanes_of(builder, builder.trunc(Mm1_, _I32), _I32)
+            gi = builder.select(builder.icmp_unsigned("<", gi, top), gi, top)
+            frac = builder.fpext(builder.fsub(g, builder.uitofp(gi, _lanes(_F32))), _lanes(_F64))
+            row = builder.add(builder.mul(lo, _lanes_of(builder, builder.trunc(M1_, _I32), _I32)), gi)
+            builder.store(builder.zext(row, _lanes(_I64)),
+                          _lanes_at(context, builder, A[10], args[10], _I64), align=8)
+            builder.store(frac, _lanes_at(context, builder, A[11], args[11], _F64), align=8)
+            return context.get_dummy_value()
+
+        return sig, codegen
 
     # the accumulate kernel's table step in 16-lane vectors where the CPU has AVX-512
     # (RAYCAST_NO_SIMD=1: the scalar loop; the tests compare the two)
-    _VEC_TABLE = vector_table_ok() and not os.environ.get("RAYCAST_NO_SIMD")
+    _VEC_TABLE = _vector_table_ok() and not os.environ.get("RAYCAST_NO_SIMD")
+
 
     @njit(**_inline)
     def _density(flat, sx, sy, sz, nx, ny, nz, low, span, scale_low, scale_span, ux, uy, uz):
@@ -523,7 +621,7 @@ if _AVAILABLE:  # pragma: no branch
     @njit(**_inline)
     def _block_buffers(B):
         # dens, fxs, fys, fzs, bs of _block_densities
-        # zeroed: the vector table step (_simd) reads all lanes, also past a short block
+        # zeroed: the vector table step (_table_block) reads all lanes, also past a short block
         return (np.zeros(B, np.float32), np.empty(B, np.float32), np.empty(B, np.float32),
                 np.empty(B, np.float32), np.empty(B, np.uint64))
 
@@ -543,8 +641,8 @@ if _AVAILABLE:  # pragma: no branch
     def _block_densities(flat, lut, geo, k, nb, n, off, sd, s_last, ex, ey, ez, qx, qy, qz, low,
                          span, fxs, fys, fzs, bs, dens, cv):
         # densities of samples k .. k + nb - 1 of one ray into dens[:nb], as
-        # sampling._Sampler.at: two loops without branches or carried dependencies
-        # (positions, cells and fractions; the 8 corners and the trilinear lerps), so the
+        # sampling._Sampler.at: loops without carried dependencies (positions, cells and
+        # fractions; the 8 stored corners into cv (8, nb); the trilinear lerps), so the
         # samples of a block overlap in the core instead of waiting on one chain per sample
         xmax, ymax, zmax, ixmax, iymax, izmax, sx, sy, sz, dx, dy, dz, dxy, dxz, dyz, dxyz = geo
         half = np.float32(0.5)
@@ -565,8 +663,11 @@ if _AVAILABLE:  # pragma: no branch
             fzs[j] = pz - np.float32(iz)
             bs[j] = np.uint64(ix * sx + iy * sy + iz * sz)
         if cv is not None:
-            # the stored corners first, then the lerps in a loop of their own (which LLVM
-            # vectorises): faster in accumulate, slower in _reduce, which passes None
+            # the 8 stored corners of each sample first (into cv), then the lerps: 20-25%
+            # faster in every kernel than loading the corners in the lerp loop (cv None,
+            # which no kernel passes now). Measured, not understood: without that branch
+            # below (it is kept at run time) LLVM compiles the lerp loop differently and
+            # the kernels are 20% slower again
             for j in range(nb):
                 b0 = bs[j]
                 cv[0, j] = flat[b0]
@@ -631,6 +732,7 @@ if _AVAILABLE:  # pragma: no branch
         B = _BLOCK
         geo = _geometry(nx, ny, nz, sx, sy, sz)
         dens, fxs, fys, fzs, bs = _block_buffers(B)
+        cv = np.empty((8, B), flat.dtype)
         for i in range(rows.shape[0]):
             n, L, off, ex, ey, ez, qx, qy, qz, s_last, seg_last = _ray(
                 rows[i], entry, step, n_all, length_all, offset_all, sd)
@@ -642,7 +744,7 @@ if _AVAILABLE:  # pragma: no branch
             while k < stop:
                 nb = min(B, stop - k)
                 _block_densities(flat, lut, geo, k, nb, n, off, sd, s_last, ex, ey, ez, qx, qy, qz,
-                                 low, span, fxs, fys, fzs, bs, dens, None)
+                                 low, span, fxs, fys, fzs, bs, dens, cv)
                 if method == 1:
                     for j in range(nb):
                         seg = seg_last if k + j == n - 1 else sd
@@ -668,6 +770,7 @@ if _AVAILABLE:  # pragma: no branch
         B = _BLOCK
         geo = _geometry(nx, ny, nz, sx, sy, sz)
         dens, fxs, fys, fzs, bs = _block_buffers(B + 1)
+        cv = np.empty((8, B + 1), flat.dtype)
         vals = np.empty(4, np.float32)
         E = np.empty(3)
         for i in range(rows.shape[0]):
@@ -691,7 +794,7 @@ if _AVAILABLE:  # pragma: no branch
                         continue
                 nb = min(B, stop - k)
                 _block_densities(flat, lut, geo, k - 1, nb + 1, n, off, sd, s_last, ex, ey, ez,
-                                 qx, qy, qz, low, span, fxs, fys, fzs, bs, dens, None)
+                                 qx, qy, qz, low, span, fxs, fys, fzs, bs, dens, cv)
                 for j in range(nb):
                     d_front = dens[j]
                     d = dens[j + 1]
@@ -771,7 +874,7 @@ if _AVAILABLE:  # pragma: no branch
         cr = np.empty(B, np.float32)
         cg = np.empty(B, np.float32)
         cb = np.empty(B, np.float32)
-        # the vector table step (_simd.table_block): the same parameters, row p holding
+        # the vector table step (_table_block): the same parameters, row p holding
         # parameter p of every interval, and its per-lane outputs
         vec = vec_table and use_table and B == _LANES and K <= _LANES
         vtab = np.zeros(P * _LANES, np.float32)

@@ -165,6 +165,33 @@ def test_data_the_kernels_cannot_read_renders_on_the_numpy_path(dtype):
             rc.render(vol, CLEAR_LOW, camera(8, 8), rc.Settings(), engine="numba")
 
 
+def _keys_table(K):
+    keys = np.linspace(0.0, 1.0, K)
+    return rc.TransferFunction([(float(k), (float(k), 1.0 - float(k), 0.5, 0.6 * float(k) ** 2))
+                                for k in keys])
+
+
+@needs_numba
+@pytest.mark.skipif(not (_numba.available() and _numba._VEC_TABLE),
+                    reason="no AVX-512 here: the kernel keeps its scalar table loop")
+@pytest.mark.parametrize("tf", [CLEAR_LOW, BAND, _keys_table(16), _keys_table(17)],
+                         ids=["clear_low", "band", "16_keys", "17_keys_scalar"])
+def test_vector_table_step_is_the_scalar_loop_bit_for_bit(tf, monkeypatch):
+    """The accumulate kernel's 16-lane table step (_numba._table_block, vpermps) gives the
+    image of its scalar loop exactly, up to 16 table intervals (17 keys: scalar again)."""
+    vol, cam = corner_blobs(), camera(30, 26)
+    for sd in (0.004, 0.03):
+        s = rc.Settings(sample_distance=sd, opacity_cutoff=0.97)
+        vector = rc.render(vol, tf, cam, s, engine="numba")
+        monkeypatch.setattr(_numba, "_VEC_TABLE", False)
+        scalar = rc.render(vol, tf, cam, s, engine="numba")
+        monkeypatch.setattr(_numba, "_VEC_TABLE", True)
+        np.testing.assert_array_equal(vector, scalar)
+        np.testing.assert_allclose(vector, rc.render(vol, tf, cam, s, engine="numpy"),
+                                   atol=1e-6)
+        assert vector[..., 3].max() > 0.3
+
+
 @needs_numba
 @pytest.mark.parametrize("dtype, order", [(np.uint8, "C"), (np.uint8, "F"), (np.uint16, "C"),
                                           (np.float32, "F"), (np.float64, "C")])
