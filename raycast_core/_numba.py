@@ -23,7 +23,9 @@ lookups) before one compositing loop, samples of zero alpha composited as o = 0 
 jumps over empty macrocells from each block's start, each ray's span inside the occupied box
 found in the kernel, and the opacity correction of full-length segments interpolated in the
 table of :func:`raycast_core.compositing.opacity_table` (within 1e-9 of the exact value per
-sample) as the NumPy path does.
+sample) as the NumPy path does. Where the CPU has AVX-512 and the table at most 16 intervals,
+its table step runs 16 samples at a time in vector registers (:func:`_table_block`); in every
+block kernel a sample's 8 stored corners are gathered before the lerps.
 
 The exact maximum (``Settings.exact_maximum``) walks each ray's cells in :func:`_exact_maxima`:
 the pieces, cubics and roots of :mod:`raycast_core.maxima` in the same float64 operations (so
