@@ -173,7 +173,8 @@ def _keys_table(K):
 
 @needs_numba
 @pytest.mark.skipif(not (_numba.available() and _numba._VEC_TABLE),
-                    reason="no AVX-512 here: the kernel keeps its scalar table loop")
+                    reason="needs numba on a CPU with AVX-512 (elsewhere the kernel keeps "
+                           "its scalar table loop)")
 @pytest.mark.parametrize("tf", [CLEAR_LOW, BAND, _keys_table(16), _keys_table(17)],
                          ids=["clear_low", "band", "16_keys", "17_keys_scalar"])
 def test_vector_table_step_is_the_scalar_loop_bit_for_bit(tf, monkeypatch):
