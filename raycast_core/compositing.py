@@ -182,7 +182,7 @@ def corrected_opacity(tf, alpha, lo, w, lengths, settings):
         gf = g - gi.astype(np.float32)
         t0 = lo * M
         t0 += gi
-        v = pairs.take(t0)
+        v = pairs.take(t0, mode="wrap")   # in range by construction; faster than "raise"
         o = v.imag * gf
         o += v.real
         # (a table exists only where alpha stays below 1)
