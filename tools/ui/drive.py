@@ -12,6 +12,7 @@ keyboard ask the host for xdotool actions through files in --ipc and wait for th
 Writes DIR/result.json (steps, screenshots, errors) and screenshots to DIR/shots/, then quits.
 """
 
+import faulthandler
 import json
 import math
 import os
@@ -82,6 +83,10 @@ def parse_args():
 
 
 OPTS = parse_args()
+# A run takes about a minute; one (of many) hung once at the tutorial step with no trace.
+# If Blender is still here after 4 minutes (host.py kills it at 5), every thread's Python
+# stack goes to stderr (blender.log), so a hang says where it is.
+faulthandler.dump_traceback_later(240, repeat=False)
 SHOTS = os.path.join(OPTS["out"], "shots")
 os.makedirs(SHOTS, exist_ok=True)
 os.makedirs(OPTS["ipc"], exist_ok=True)
