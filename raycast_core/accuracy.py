@@ -17,6 +17,12 @@ dearest). Camera: the CLI's default view. Transfer functions: the recommended on
 matching values (first): 0.5, 0.4 and 0.45. ``--quick`` runs the same table on 41^3, 32^3 and 48^3 volumes at 16 x 16 (12 x 12),
 timing each frame once, for tests.
 
+A second table per dataset, ``narrow_peak`` (:func:`narrow_peak_table`: clear but for a
+peak of alpha 0.8 that is ``--peak-width`` wide, default 0.01, at the density matching
+value), is measured for accumulate with and without pre-integration: the high-frequency
+tables that pre-integration is for (Engel, Kraus and Ertl 2001). The summary gives issue 6's
+pre-integration goal for each dataset and table (:func:`preintegration_goal`).
+
 Writes ``accuracy.csv`` and ``accuracy.png`` (time on x, RMSE on y, log-log, one curve per
 method and option, one panel per dataset) into ``--out`` and prints the table.
 """
@@ -32,7 +38,9 @@ from .reference import first_hits, reference_render
 from .render import _Rays, render
 from .settings import METHODS, Settings
 
-__all__ = ["SAMPLE_DISTANCES", "OPTIONS", "COLUMNS", "datasets_for", "measure", "run", "main"]
+__all__ = ["SAMPLE_DISTANCES", "OPTIONS", "TABLES", "NARROW_PEAK_OPTIONS", "COLUMNS",
+           "datasets_for", "narrow_peak_table", "measure", "preintegration_goal", "run",
+           "main"]
 
 #: Sample distances of the table, coarse to fine.
 SAMPLE_DISTANCES = (0.4, 0.2, 0.1, 0.05, 0.02, 0.01, 0.005)
@@ -54,8 +62,18 @@ OPTIONS = {
               ("jitter", {"jitter": True})),
 }
 
+#: The report's transfer functions: each dataset's own ("recommended", every method) and a
+#: narrow peak (:func:`narrow_peak_table`; accumulate's :data:`NARROW_PEAK_OPTIONS` only).
+TABLES = ("recommended", "narrow_peak")
+
+#: Accumulate's options measured on the narrow-peak table.
+NARROW_PEAK_OPTIONS = ("opacity_correction", "preintegrated")
+
+#: The narrow peak's default width in density (``--peak-width``).
+NARROW_PEAK_WIDTH = 0.01
+
 #: Columns of ``accuracy.csv``.
-COLUMNS = ("dataset", "volume", "image", "method", "option", "sample_distance", "seconds",
+COLUMNS = ("dataset", "table", "volume", "image", "method", "option", "sample_distance", "seconds",
            "samples", "rmse", "max_error", "position_error", "hit_mismatch")
 
 # density matching value per dataset: a level each one crosses cleanly (shells' outer peak
@@ -71,6 +89,41 @@ def _table_for(name):
     from .datasets import recommended
     from .transfer import TransferFunction
     return TransferFunction(BENCH_TF) if name == "ct_phantom" else recommended(name)
+
+
+def narrow_peak_table(center, width=NARROW_PEAK_WIDTH):
+    """A table that is clear but for one peak: alpha rises linearly from 0 at
+    ``center - width / 2`` to 0.8 (colour (1, 0.6, 0.2)) at ``center`` and falls back to 0 at
+    ``center + width / 2``.
+
+    Such a peak is narrower than the density change over one sample distance along most
+    rays, so point samples step over it; pre-integration integrates it whatever the
+    segment's length.
+
+    Raises ValueError unless ``width > 0`` and the peak lies inside [0, 1].
+
+    >>> narrow_peak_table(0.5, 0.02).rows[1:4]  # doctest: +NORMALIZE_WHITESPACE
+    [(0.49, (0.0, 0.0, 0.0, 0.0)), (0.5, (1.0, 0.6, 0.2, 0.8)), (0.51, (0.0, 0.0, 0.0, 0.0))]
+    """
+    from .transfer import TransferFunction
+    center, width = float(center), float(width)
+    lo, hi = center - width / 2, center + width / 2
+    if not (np.isfinite(width) and width > 0):
+        raise ValueError(f"narrow peak width must be a number above 0; got {width!r}")
+    if not (0.0 < lo and hi < 1.0):
+        raise ValueError(f"a narrow peak {width:g} wide at density {center:g} spans "
+                         f"[{lo:g}, {hi:g}]; it must lie inside (0, 1)")
+    clear = (0.0, 0.0, 0.0, 0.0)
+    return TransferFunction([(0.0, clear), (round(lo, 9), clear), (center, (1.0, 0.6, 0.2, 0.8)),
+                             (round(hi, 9), clear), (1.0, clear)])
+
+
+def check_peak_width(width):
+    """Raise ValueError unless a narrow peak ``width`` wide fits inside (0, 1) at every
+    dataset's density matching value; returns the width as a float."""
+    for match in sorted(set(_MATCH.values())):
+        narrow_peak_table(match, width)
+    return float(width)
 
 
 def datasets_for(size=64, quick=False):
@@ -133,8 +186,10 @@ def first_hit_positions(volume, tf, origins, directions, settings):
 
 
 def measure(volume, tf, camera, dataset="", methods=METHODS, sample_distances=SAMPLE_DISTANCES,
-            repeat=3, density_matching_value=0.5, log=None):
-    """The table's rows (dicts with :data:`COLUMNS`) for one volume, camera and table."""
+            repeat=3, density_matching_value=0.5, log=None, table="recommended", options=None):
+    """The table's rows (dicts with :data:`COLUMNS`) for one volume, camera and transfer
+    function ``tf`` (named ``table`` in the rows). ``options``: the option names to measure
+    (default every one of :data:`OPTIONS` of each method)."""
     rows = []
     base = Settings(density_matching_value=density_matching_value)
     o, d = camera.pixel_rays(1)
@@ -146,8 +201,10 @@ def measure(volume, tf, camera, dataset="", methods=METHODS, sample_distances=SA
         if method == "first":
             _, found, exact_pos = first_hits(volume, o, d, density_matching_value)
         if log:
-            log(f"  {dataset} {method}: reference in {time.perf_counter() - t0:.2f} s")
+            log(f"  {dataset} ({table}) {method}: reference in {time.perf_counter() - t0:.2f} s")
         for option, changes in OPTIONS[method]:
+            if options is not None and option not in options:
+                continue
             for sd in sample_distances:
                 s = base.replace(method=method, sample_distance=sd, **changes)
                 if s.preintegrating:
@@ -168,7 +225,7 @@ def measure(volume, tf, camera, dataset="", methods=METHODS, sample_distances=SA
                         mismatch += int(np.count_nonzero(
                             np.abs(img_flat[rest] - ref_flat[rest]).max(axis=1) > 1e-5))
                 samples = int(_Rays(volume, o, d, s).n.sum())
-                rows.append({"dataset": dataset, "volume": vol_text,
+                rows.append({"dataset": dataset, "table": table, "volume": vol_text,
                              "image": f"{camera.width}x{camera.height}", "method": method,
                              "option": option, "sample_distance": sd, "seconds": sec,
                              "samples": samples, "rmse": rmse, "max_error": emax,
@@ -177,11 +234,18 @@ def measure(volume, tf, camera, dataset="", methods=METHODS, sample_distances=SA
 
 
 def run(out="out/bench", size=64, quick=False, datasets=None, methods=METHODS,
-        sample_distances=None, repeat=None, plot=True, log=print):
+        sample_distances=None, repeat=None, plot=True, log=print, tables=TABLES,
+        peak_width=NARROW_PEAK_WIDTH):
     """Measure everything, write ``accuracy.csv`` (and ``accuracy.png``) into ``out``.
 
+    ``tables``: which of :data:`TABLES` to measure; ``peak_width``: the narrow peak's width.
     Returns the rows (list of dicts with :data:`COLUMNS`).
     """
+    unknown = [t for t in tables if t not in TABLES]
+    if unknown:
+        raise ValueError(f"unknown table {unknown[0]!r}; the report's tables: {', '.join(TABLES)}")
+    if "narrow_peak" in tables:
+        check_peak_width(peak_width)    # a bad width fails before any work
     from .datasets import load
     sample_distances = tuple(sample_distances or SAMPLE_DISTANCES)
     repeat = repeat if repeat is not None else (1 if quick else 3)
@@ -195,8 +259,14 @@ def run(out="out/bench", size=64, quick=False, datasets=None, methods=METHODS,
         if log:
             log(f"{name}: {'x'.join(map(str, vol.shape))} {vol.dtype} built in "
                 f"{time.perf_counter() - t0:.1f} s, image {image}x{image}")
-        rows += measure(vol, _table_for(name), _camera(image), name, methods, sample_distances,
-                        repeat, _MATCH.get(name, 0.5), log)
+        match = _MATCH.get(name, 0.5)
+        if "recommended" in tables:
+            rows += measure(vol, _table_for(name), _camera(image), name, methods,
+                            sample_distances, repeat, match, log)
+        if "narrow_peak" in tables and "accumulate" in methods:
+            rows += measure(vol, narrow_peak_table(match, peak_width), _camera(image), name,
+                            ("accumulate",), sample_distances, repeat, match, log,
+                            table="narrow_peak", options=NARROW_PEAK_OPTIONS)
     write_csv(rows, os.path.join(out, "accuracy.csv"))
     if plot and rows:
         plot_rows(rows, os.path.join(out, "accuracy.png"))
@@ -219,13 +289,13 @@ def _fmt(v):
 
 def table_text(rows):
     """The rows as an aligned text table."""
-    head = (f"{'dataset':<15}{'method':<11}{'option':<22}{'sd':>7}{'s/frame':>9}"
+    head = (f"{'dataset':<15}{'table':<12}{'method':<11}{'option':<22}{'sd':>7}{'s/frame':>9}"
             f"{'samples':>11}{'rmse':>11}{'max err':>10}{'pos err':>10}{'miss':>6}")
     lines = [head, "-" * len(head)]
     for r in rows:
         pe = r["position_error"]
         pe = "" if pe == "" or np.isnan(float(pe)) else f"{float(pe):.2e}"
-        lines.append(f"{r['dataset']:<15}{r['method']:<11}{r['option']:<22}"
+        lines.append(f"{r['dataset']:<15}{r.get('table', 'recommended'):<12}{r['method']:<11}{r['option']:<22}"
                      f"{r['sample_distance']:>7g}{r['seconds']:>9.3f}{r['samples']:>11,d}"
                      f"{r['rmse']:>11.2e}{r['max_error']:>10.2e}{pe:>10}"
                      f"{str(r['hit_mismatch']):>6}")
@@ -233,16 +303,18 @@ def table_text(rows):
 
 
 def preintegration_goal(rows, finest=0.005, factor=4.0):
-    """Per dataset, the issue's goal for pre-integration: at the RMSE that accumulate with
-    opacity correction reaches at ``finest``, pre-integration needs a sample distance at
-    least ``factor`` times larger.
+    """Per dataset and table, the issue's goal for pre-integration: at the RMSE that
+    accumulate with opacity correction reaches at ``finest``, pre-integration needs a sample
+    distance at least ``factor`` times larger.
 
-    Returns a list of dicts: dataset, plain_rmse (at ``finest``), sample_distance (the
+    Returns a list of dicts: dataset, table, plain_rmse (at ``finest``), sample_distance (the
     largest at which pre-integration's RMSE is at most that, or None), ratio, met.
     """
     out = []
-    for name in dict.fromkeys(r["dataset"] for r in rows):
-        acc = [r for r in rows if r["dataset"] == name and r["method"] == "accumulate"]
+    for name, table in dict.fromkeys((r["dataset"], r.get("table", "recommended"))
+                                     for r in rows):
+        acc = [r for r in rows if r["dataset"] == name and r["method"] == "accumulate"
+               and r.get("table", "recommended") == table]
         plain = [r for r in acc if r["option"] == "opacity_correction"
                  and float(r["sample_distance"]) == finest]
         pre = [r for r in acc if r["option"] == "preintegrated"]
@@ -252,48 +324,58 @@ def preintegration_goal(rows, finest=0.005, factor=4.0):
         ok = [float(r["sample_distance"]) for r in pre if float(r["rmse"]) <= target]
         sd = max(ok) if ok else None
         ratio = sd / finest if sd else 0.0
-        out.append({"dataset": name, "plain_rmse": target, "sample_distance": sd,
+        out.append({"dataset": name, "table": table, "plain_rmse": target, "sample_distance": sd,
                     "ratio": ratio, "met": ratio >= factor})
     return out
 
 
 def summary_text(rows):
-    """Lines under the table: the pre-integration goal per dataset, and the gain of each
-    option at the coarsest and finest sample distance."""
+    """Lines under the table: the pre-integration goal per dataset and table."""
     lines = ["pre-integration goal (plain accumulate's RMSE at sample distance 0.005 reached "
              "at >= 4x that distance):"]
     for g in preintegration_goal(rows):
         sd = "never" if g["sample_distance"] is None else f"at {g['sample_distance']:g}"
-        lines.append(f"  {g['dataset']:<15} plain RMSE {g['plain_rmse']:.2e}; pre-integrated "
-                     f"reaches it {sd} ({g['ratio']:.0f}x): {'met' if g['met'] else 'NOT met'}")
+        lines.append(f"  {g['dataset']:<15}{g['table']:<12} plain RMSE {g['plain_rmse']:.2e}; "
+                     f"pre-integrated reaches it {sd} ({g['ratio']:.0f}x): "
+                     f"{'met' if g['met'] else 'NOT met'}")
     return "\n".join(lines)
 
 
 def plot_rows(rows, path):
-    """Speed against error: one panel per dataset, one curve per method and option."""
+    """Speed against error: one panel per dataset (columns) and table (rows), one curve per
+    method and option."""
     import matplotlib
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
     names = list(dict.fromkeys(r["dataset"] for r in rows))
-    fig, axes = plt.subplots(1, len(names), figsize=(6.0 * len(names), 4.6), squeeze=False)
+    tables = [t for t in TABLES if any(r.get("table", "recommended") == t for r in rows)]
+    fig, axes = plt.subplots(len(tables), len(names),
+                             figsize=(6.0 * len(names), 4.6 * len(tables)), squeeze=False)
     floor = 1e-7  # log axes: an error of 0 is drawn at the floor
-    for ax, name in zip(axes[0], names):
-        sub = [r for r in rows if r["dataset"] == name]
-        for method, option in dict.fromkeys((r["method"], r["option"]) for r in sub):
-            cur = sorted((r for r in sub if r["method"] == method and r["option"] == option),
-                         key=lambda r: -r["sample_distance"])
-            x = [max(r["seconds"], 1e-4) for r in cur]
-            y = [max(r["rmse"], floor) for r in cur]
-            label = method if option == "plain" else f"{method} ({option.replace('_', ' ')})"
-            line, = ax.loglog(x, y, "o-", ms=3, label=label)
-            for r, xi, yi in ((cur[0], x[0], y[0]), (cur[-1], x[-1], y[-1])):
-                ax.annotate(f"{r['sample_distance']:g}", (xi, yi), fontsize=7,
-                            color=line.get_color(), xytext=(3, 3), textcoords="offset points")
-        ax.set_title(f"{name} ({sub[0]['volume']}, {sub[0]['image']})", fontsize=9)
-        ax.set_xlabel("seconds per frame")
-        ax.set_ylabel("RMSE of RGB against the exact reference")
-        ax.grid(True, which="both", alpha=0.3)
-        ax.legend(fontsize=7)
+    for row_axes, table in zip(axes, tables):
+        for ax, name in zip(row_axes, names):
+            sub = [r for r in rows if r["dataset"] == name
+                   and r.get("table", "recommended") == table]
+            if not sub:
+                ax.set_visible(False)
+                continue
+            for method, option in dict.fromkeys((r["method"], r["option"]) for r in sub):
+                cur = sorted((r for r in sub if r["method"] == method and r["option"] == option),
+                             key=lambda r: -r["sample_distance"])
+                x = [max(r["seconds"], 1e-4) for r in cur]
+                y = [max(r["rmse"], floor) for r in cur]
+                label = method if option == "plain" else f"{method} ({option.replace('_', ' ')})"
+                line, = ax.loglog(x, y, "o-", ms=3, label=label)
+                for r, xi, yi in ((cur[0], x[0], y[0]), (cur[-1], x[-1], y[-1])):
+                    ax.annotate(f"{r['sample_distance']:g}", (xi, yi), fontsize=7,
+                                color=line.get_color(), xytext=(3, 3),
+                                textcoords="offset points")
+            what = "its table" if table == "recommended" else "narrow-peak table"
+            ax.set_title(f"{name}, {what} ({sub[0]['volume']}, {sub[0]['image']})", fontsize=9)
+            ax.set_xlabel("seconds per frame")
+            ax.set_ylabel("RMSE of RGB against the exact reference")
+            ax.grid(True, which="both", alpha=0.3)
+            ax.legend(fontsize=7)
     fig.suptitle("Speed against error (labels: sample distance; errors below 1e-7 drawn at 1e-7)",
                  fontsize=10)
     fig.tight_layout()
@@ -305,8 +387,9 @@ def main(args=None):
     """Entry point of ``bench accuracy``.
 
     ``args``: an argparse namespace with ``out`` (folder, default ``out/bench``), ``size``
-    (image size, default 64; ``ct_phantom`` uses 3/4 of it) and ``quick`` (at most 16 x 16
-    and small volumes); missing attributes take these defaults.
+    (image size, default 64; ``ct_phantom`` uses 3/4 of it), ``quick`` (at most 16 x 16
+    and small volumes), ``tables`` (default :data:`TABLES`) and ``peak_width`` (default
+    :data:`NARROW_PEAK_WIDTH`); missing attributes take these defaults.
     """
     from .bench import machine
     out = getattr(args, "out", None) or "out/bench"
@@ -317,7 +400,9 @@ def main(args=None):
     t0 = time.perf_counter()
     print(f"machine: {machine()}")
     print(f"date:    {time.strftime('%Y-%m-%d')}")
-    rows = run(out=out, size=size, quick=quick, datasets=getattr(args, "datasets", None))
+    rows = run(out=out, size=size, quick=quick, datasets=getattr(args, "datasets", None),
+               tables=getattr(args, "tables", None) or TABLES,
+               peak_width=getattr(args, "peak_width", None) or NARROW_PEAK_WIDTH)
     print()
     print(table_text(rows))
     print()

@@ -306,6 +306,11 @@ def _contact_sheet(paths, columns, out_path):
 def cmd_bench(args):
     if args.kind == "accuracy":
         from . import accuracy
+        if args.peak_width is not None:
+            try:
+                accuracy.check_peak_width(args.peak_width)
+            except ValueError as exc:
+                raise CLIError(f"--peak-width: {exc}") from None
         return accuracy.main(args)
     from . import bench
     return bench.main(args)
@@ -359,6 +364,11 @@ def build_parser():
                         "and option against exact references")
     b.add_argument("--out", default="out/bench", help="accuracy: folder for the CSV and plot")
     b.add_argument("--quick", action="store_true", help="accuracy: a small, fast version")
+    b.add_argument("--tables", nargs="+", choices=("recommended", "narrow_peak"), default=None,
+                   help="accuracy: each dataset's own table, the narrow-peak table "
+                        "(accumulate, with and without pre-integration), or both (default)")
+    b.add_argument("--peak-width", type=float, default=None,
+                   help="accuracy: the narrow peak's width in density (default 0.01)")
     b.add_argument("--size", type=int, default=None,
                    help="image size (default 512 for speed, 64 for accuracy)")
     b.add_argument("--volume-size", type=int, default=256, help="ct_phantom size (default 256)")

@@ -2,6 +2,7 @@
 
 import argparse
 import csv
+import re
 
 import numpy as np
 import pytest
@@ -36,11 +37,17 @@ def test_the_csv_has_the_documented_columns(report):
     assert tuple(header) == accuracy.COLUMNS
 
 
-def test_one_row_per_dataset_method_option_and_sample_distance(report):
+def test_one_row_per_dataset_table_method_option_and_sample_distance(report):
+    # each dataset's own table for every method and option; the narrow peak for accumulate
+    # with and without pre-integration
     _, _, rows = report
-    keys = [(r["dataset"], r["method"], r["option"], float(r["sample_distance"])) for r in rows]
-    expected = [(d, m, option, sd) for d in DATASETS for m in METHODS
+    keys = [(r["dataset"], r["table"], r["method"], r["option"], float(r["sample_distance"]))
+            for r in rows]
+    expected = [(d, "recommended", m, option, sd) for d in DATASETS for m in METHODS
                 for option, _ in accuracy.OPTIONS[m] for sd in accuracy.SAMPLE_DISTANCES]
+    expected += [(d, "narrow_peak", "accumulate", option, sd) for d in DATASETS
+                 for option in ("opacity_correction", "preintegrated")
+                 for sd in accuracy.SAMPLE_DISTANCES]
     assert sorted(keys) == sorted(expected)
     assert len(keys) == len(set(keys))
 
@@ -74,7 +81,7 @@ def test_only_first_has_a_position_error(report):
 def test_accumulate_with_correction_error_shrinks_with_the_sample_distance(report, dataset):
     _, _, rows = report
     cur = sorted((r for r in rows if r["dataset"] == dataset and r["method"] == "accumulate"
-                  and r["option"] == "opacity_correction"),
+                  and r["option"] == "opacity_correction" and r["table"] == "recommended"),
                  key=lambda r: -float(r["sample_distance"]))
     errors = [float(r["rmse"]) for r in cur]
     assert all(b < a for a, b in zip(errors, errors[1:])), errors
@@ -88,6 +95,67 @@ def test_first_hit_position_error_shrinks_with_the_sample_distance(report, datas
     pe = {float(r["sample_distance"]): float(r["position_error"]) for r in rows
           if r["dataset"] == dataset and r["method"] == "first"}
     assert 0.0 < pe[0.005] < pe[0.4] / 5
+
+
+def test_the_narrow_peak_table_is_clear_but_for_a_peak_of_the_given_width():
+    tf = accuracy.narrow_peak_table(0.45, 0.01)
+    assert [k for k, _ in tf.rows] == [0.0, 0.445, 0.45, 0.455, 1.0]
+    alpha = tf(np.float32([0.3, 0.445, 0.4475, 0.45, 0.4525, 0.455, 0.6]))[:, 3]
+    np.testing.assert_allclose(alpha, [0, 0, 0.4, 0.8, 0.4, 0, 0], atol=1e-5)
+
+
+@pytest.mark.parametrize("width, message", [
+    (0.0, "above 0; got 0.0"), (-0.01, "above 0; got -0.01"), (float("nan"), "got nan"),
+    (0.9, "0.9 wide at density 0.4 spans [-0.05, 0.85]; it must lie inside (0, 1)")])
+def test_a_bad_peak_width_is_refused_naming_it(width, message):
+    with pytest.raises(ValueError, match=re.escape(message)):
+        accuracy.check_peak_width(width)
+
+
+def test_the_cli_refuses_a_bad_peak_width_before_measuring(tmp_path, capsys):
+    from raycast_core import cli
+    code = cli.main(["bench", "accuracy", "--quick", "--out", str(tmp_path / "out"),
+                     "--peak-width", "0.95"])
+    assert code == 2
+    assert "--peak-width: a narrow peak 0.95 wide" in capsys.readouterr().err
+    assert not (tmp_path / "out").exists()
+
+
+def test_an_unknown_table_is_refused_naming_the_known_ones(tmp_path):
+    with pytest.raises(ValueError, match="unknown table 'spiky'.*recommended, narrow_peak"):
+        accuracy.run(out=str(tmp_path), quick=True, tables=("spiky",))
+
+
+def _goal_rows(table, plain_at_finest, preintegrated):
+    rows = [{"dataset": "d", "table": table, "method": "accumulate",
+             "option": "opacity_correction", "sample_distance": 0.005, "rmse": plain_at_finest}]
+    rows += [{"dataset": "d", "table": table, "method": "accumulate", "option": "preintegrated",
+              "sample_distance": sd, "rmse": e} for sd, e in preintegrated.items()]
+    return rows
+
+
+def test_the_preintegration_goal_takes_the_largest_distance_reaching_plain_error_per_table():
+    rows = _goal_rows("narrow_peak", 1e-3, {0.05: 2e-3, 0.04: 9e-4, 0.02: 5e-4, 0.005: 1e-4})
+    rows += _goal_rows("recommended", 1e-3, {0.04: 3e-3, 0.01: 1.5e-3, 0.005: 1.1e-3})
+    rows += _goal_rows("other", 1e-3, {0.01: 1e-3, 0.005: 1e-4})
+    goals = {g["table"]: g for g in accuracy.preintegration_goal(rows)}
+    assert (goals["narrow_peak"]["sample_distance"], goals["narrow_peak"]["ratio"],
+            goals["narrow_peak"]["met"]) == (0.04, 8.0, True)
+    assert (goals["recommended"]["sample_distance"], goals["recommended"]["ratio"],
+            goals["recommended"]["met"]) == (None, 0.0, False)
+    # an equal error counts; 2x is short of the 4x goal
+    assert (goals["other"]["ratio"], goals["other"]["met"]) == (2.0, False)
+
+
+def test_the_summary_has_a_goal_line_per_dataset_and_table(report):
+    _, _, rows = report
+    parsed = [{**r, "sample_distance": float(r["sample_distance"]), "rmse": float(r["rmse"])}
+              for r in rows]
+    lines = accuracy.summary_text(parsed).splitlines()[1:]
+    assert len(lines) == 2 * len(DATASETS)
+    for d in DATASETS:
+        for table in accuracy.TABLES:
+            assert sum(line.split()[:2] == [d, table] for line in lines) == 1
 
 
 def test_the_table_text_has_a_line_per_row(report):
