@@ -19,6 +19,7 @@ from typing import Optional
 
 import numpy as np
 
+from .sampling import _constant
 from .settings import Settings
 
 __all__ = ["composite", "Composite", "FORMULAS", "LEGEND"]
@@ -177,9 +178,10 @@ def corrected_opacity(tf, alpha, lo, w, lengths, settings):
         # one gather per sample: (value, step to the next grid point) as a complex number
         pairs = _opacity_pairs(table)
         g = w * np.float32(M)
-        gi = g.astype(np.intp)
-        np.minimum(gi, M - 1, out=gi)
-        gf = g - gi.astype(np.float32)
+        fl = np.floor(g)        # (float floor and clamp: faster than int and back)
+        np.minimum(fl, _constant(M - 1, fl), out=fl)
+        gf = g - fl
+        gi = fl.astype(np.intp)
         t0 = lo * M
         t0 += gi
         v = pairs.take(t0, mode="wrap")   # in range by construction; faster than "raise"

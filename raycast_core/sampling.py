@@ -1,6 +1,8 @@
 """Ray-box intersection, sample placement along a chord, and trilinear sampling."""
 
 import math
+import threading
+from collections import OrderedDict
 
 import numpy as np
 
@@ -9,6 +11,44 @@ __all__ = ["intersect_box", "intersect_volume", "segment_samples", "sample", "sa
 # A last segment shorter than this fraction of the sample distance is floating-point
 # noise from a chord that is a whole number of segments long; it is merged.
 _MERGE_TOLERANCE = 1e-6
+
+_constants = OrderedDict()
+_constants_lock = threading.Lock()
+
+
+def _constant(value, like):
+    """A read-only array of ``value`` with the shape and dtype of ``like``: a view of a cached
+    buffer (the 16 last used values are kept).
+
+    NumPy 1.26's ``maximum`` and ``minimum`` run a slow loop against a scalar; against a
+    contiguous array they are about 2.5x faster (0.21 against 0.56 ns an element here).
+
+    >>> _constant(2.0, np.zeros((2, 3), np.float32))
+    array([[2., 2., 2.],
+           [2., 2., 2.]], dtype=float32)
+    """
+    key = (like.dtype.str, float(value))
+    buf = _constants.get(key)
+    if buf is None or buf.size < like.size:
+        buf = np.full(max(like.size, 1 << 17), value, like.dtype)
+        buf.flags.writeable = False
+        with _constants_lock:
+            _constants[key] = buf
+            while len(_constants) > 16:
+                _constants.popitem(last=False)
+    return buf[:like.size].reshape(like.shape)
+
+
+def _clamp(a, lo, hi):
+    """Clamp the float array ``a`` to [lo, hi] in place (the values of ``np.clip``) and
+    return it.
+
+    >>> _clamp(np.float32([-1.0, 0.25, 3.0]), 0.0, 1.0)
+    array([0.  , 0.25, 1.  ], dtype=float32)
+    """
+    np.maximum(a, _constant(lo, a), out=a)
+    np.minimum(a, _constant(hi, a), out=a)
+    return a
 
 
 def intersect_box(origins, directions, lo, hi):
@@ -288,15 +328,17 @@ class _Sampler:
         for axis, p in enumerate((ux, uy, uz)):
             n = self.shape[axis]
             p -= np.float32(0.5)
-            np.maximum(p, 0.0, out=p)
-            np.minimum(p, n - 1, out=p)
-            i0 = p.astype(np.intp)  # p >= 0, so truncation is floor
+            _clamp(p, 0.0, n - 1)
+            # the cell's lower index in float (exact), then the fraction; a float floor and
+            # a float clamp are faster than converting an integer index back to float
+            f = np.floor(p)
             if n > 1:
-                np.minimum(i0, n - 2, out=i0)
+                np.minimum(f, _constant(n - 2, f), out=f)
                 steps.append(self.strides[axis])
             else:
                 steps.append(0)
-            p -= i0.astype(np.float32)
+            p -= f
+            i0 = f.astype(np.intp)
             fracs.append(p)
             if self.strides[axis] != 1:
                 i0 *= self.strides[axis]
@@ -335,9 +377,7 @@ class _Sampler:
             c00 -= self.low
         if self.span != 1.0:
             c00 /= self.span
-        np.maximum(c00, 0.0, out=c00)
-        np.minimum(c00, 1.0, out=c00)
-        return c00
+        return _clamp(c00, 0.0, 1.0)
 
 
 class Macrocells:

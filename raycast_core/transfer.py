@@ -7,6 +7,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from .sampling import _clamp
+
 __all__ = ["TransferFunction", "correct_opacity", "histogram", "Histogram"]
 
 
@@ -131,9 +133,7 @@ class TransferFunction:
         # than the default "raise"
         w = d - self.keys.take(lo, mode="wrap")
         w *= self._w_scale.take(lo, mode="wrap")
-        np.maximum(w, 0.0, out=w)
-        np.minimum(w, 1.0, out=w)
-        return lo, w
+        return lo, _clamp(w, 0.0, 1.0)
 
     def _channel(self, c, lo, w):
         v = self._delta[c].take(lo, mode="wrap")
@@ -144,11 +144,13 @@ class TransferFunction:
     def _interval(self, d):
         # the number of keys <= d, less one: at a repeated key the later row starts
         if len(self.keys) <= 8:  # a few comparisons beat a binary search per element
-            idx = np.full(d.shape, -1, np.intp)
-            for k in self.keys[1:]:
-                idx += d >= k
-            idx += 1
-            return idx
+            if len(self.keys) == 1:
+                return np.zeros(d.shape, np.intp)
+            # counted in int8 (adding bools to intp is 4x slower), converted once
+            count = (d >= self.keys[1]).view(np.int8)
+            for k in self.keys[2:]:
+                count += (d >= k).view(np.int8)
+            return count.astype(np.intp)
         idx = np.searchsorted(self.keys, d, side="right")
         idx -= 1
         np.maximum(idx, 0, out=idx)
