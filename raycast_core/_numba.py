@@ -355,6 +355,8 @@ if _AVAILABLE:  # pragma: no branch
             i = max(i, 0)
             _rgba64_in(keys64, cols64, min(max(front + span * cuts[m], 0.0), 1.0), i, c0)
             _rgba64_in(keys64, cols64, min(max(front + span * cuts[m + 1], 0.0), 1.0), i, c1)
+            if c0[3] <= 0.0 and c1[3] <= 0.0:
+                continue        # clear all along (alpha is linear): adds nothing to E or tau
             t = _mean_depth(min(c0[3], 1.0), min(c1[3], 1.0)) * (dx * scale)
             o = -math.expm1(-t)
             T = math.exp(-before)
