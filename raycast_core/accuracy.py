@@ -100,7 +100,7 @@ def narrow_peak_table(center, width=NARROW_PEAK_WIDTH):
     rays, so point samples step over it; pre-integration integrates it whatever the
     segment's length.
 
-    Raises ValueError unless ``width > 0`` and the peak lies inside [0, 1].
+    Raises ValueError unless ``width > 0`` and the peak lies inside (0, 1).
 
     >>> narrow_peak_table(0.5, 0.02).rows[1:4]  # doctest: +NORMALIZE_WHITESPACE
     [(0.49, (0.0, 0.0, 0.0, 0.0)), (0.5, (1.0, 0.6, 0.2, 0.8)), (0.51, (0.0, 0.0, 0.0, 0.0))]
@@ -295,7 +295,7 @@ def table_text(rows):
     for r in rows:
         pe = r["position_error"]
         pe = "" if pe == "" or np.isnan(float(pe)) else f"{float(pe):.2e}"
-        lines.append(f"{r['dataset']:<15}{r.get('table', 'recommended'):<12}{r['method']:<11}{r['option']:<22}"
+        lines.append(f"{r['dataset']:<15}{r['table']:<12}{r['method']:<11}{r['option']:<22}"
                      f"{r['sample_distance']:>7g}{r['seconds']:>9.3f}{r['samples']:>11,d}"
                      f"{r['rmse']:>11.2e}{r['max_error']:>10.2e}{pe:>10}"
                      f"{str(r['hit_mismatch']):>6}")
@@ -311,10 +311,9 @@ def preintegration_goal(rows, finest=0.005, factor=4.0):
     largest at which pre-integration's RMSE is at most that, or None), ratio, met.
     """
     out = []
-    for name, table in dict.fromkeys((r["dataset"], r.get("table", "recommended"))
-                                     for r in rows):
+    for name, table in dict.fromkeys((r["dataset"], r["table"]) for r in rows):
         acc = [r for r in rows if r["dataset"] == name and r["method"] == "accumulate"
-               and r.get("table", "recommended") == table]
+               and r["table"] == table]
         plain = [r for r in acc if r["option"] == "opacity_correction"
                  and float(r["sample_distance"]) == finest]
         pre = [r for r in acc if r["option"] == "preintegrated"]
@@ -348,14 +347,14 @@ def plot_rows(rows, path):
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
     names = list(dict.fromkeys(r["dataset"] for r in rows))
-    tables = [t for t in TABLES if any(r.get("table", "recommended") == t for r in rows)]
+    tables = [t for t in TABLES if any(r["table"] == t for r in rows)]
     fig, axes = plt.subplots(len(tables), len(names),
                              figsize=(6.0 * len(names), 4.6 * len(tables)), squeeze=False)
     floor = 1e-7  # log axes: an error of 0 is drawn at the floor
     for row_axes, table in zip(axes, tables):
         for ax, name in zip(row_axes, names):
             sub = [r for r in rows if r["dataset"] == name
-                   and r.get("table", "recommended") == table]
+                   and r["table"] == table]
             if not sub:
                 ax.set_visible(False)
                 continue

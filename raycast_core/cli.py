@@ -7,6 +7,7 @@ import time
 
 import numpy as np
 
+from .accuracy import TABLES
 from .camera import Camera
 from .settings import METHODS, Settings
 from .transfer import TransferFunction, histogram
@@ -364,7 +365,7 @@ def build_parser():
                         "and option against exact references")
     b.add_argument("--out", default="out/bench", help="accuracy: folder for the CSV and plot")
     b.add_argument("--quick", action="store_true", help="accuracy: a small, fast version")
-    b.add_argument("--tables", nargs="+", choices=("recommended", "narrow_peak"), default=None,
+    b.add_argument("--tables", nargs="+", choices=TABLES, default=None,
                    help="accuracy: each dataset's own table, the narrow-peak table "
                         "(accumulate, with and without pre-integration), or both (default)")
     b.add_argument("--peak-width", type=float, default=None,
