@@ -136,6 +136,28 @@ def test_numba_gives_the_numpy_image(options, tf):
 
 
 @needs_numba
+@pytest.mark.parametrize("tf", [CLEAR_LOW, BAND], ids=["clear_low", "band"])
+def test_numba_direct_segment_integral_is_the_numpy_one(tf):
+    # a ray's shorter last segment is integrated directly; the kernel skips pieces that are
+    # clear all along, which must change nothing (segments in clear runs, across the band,
+    # starting or ending on a key, of zero density span)
+    from raycast_core import preintegration as pre
+    rng = np.random.default_rng(7)
+    front = np.r_[rng.uniform(0, 1, 300), 0.1, 0.3, 0.4, 0.35, 0.5, 0.0]
+    back = np.r_[rng.uniform(0, 1, 300), 0.15, 0.5, 0.4, 0.45, 0.9, 1.0]
+    lengths = np.r_[rng.uniform(1e-4, 0.05, 300), [0.02] * 6]
+    E_want, tau_want = pre.segment_integrals(tf, front, back, lengths, 0.1)
+    keys64, cols64 = pre._tf64(tf)
+    E = np.empty(3)
+    for i in range(front.size):
+        tau = _numba._segment_direct(keys64, cols64, front[i], back[i], lengths[i], 0.1,
+                                     pre.SUBSTEPS, E)
+        np.testing.assert_allclose(tau, tau_want[i], rtol=1e-12, atol=1e-15)
+        np.testing.assert_allclose(E, E_want[i], rtol=1e-10, atol=1e-15)
+    assert (tau_want == 0).any() and (tau_want > 0.5).any()    # clear ones and opaque ones
+
+
+@needs_numba
 @pytest.mark.parametrize("dtype", [np.uint8, np.uint16, np.int16, np.float32, np.float64,
                                    np.int8, np.uint32, np.int64])
 def test_numba_handles_every_stored_dtype(dtype):
