@@ -245,13 +245,20 @@ class PreintegrationTable:
         back = np.asarray(back, np.float32)
         lengths = np.asarray(lengths, np.float32)
         E, tau = self.lookup(front, back)
-        # zero-length segments (padding past a ray's end, too) hold nothing: no integral
-        empty = (lengths == 0).reshape(-1)
-        if empty.any():
-            tau.reshape(-1)[empty] = 0.0
-            for c in range(3):
-                E[c].reshape(-1)[empty] = 0.0
         other = np.flatnonzero(((lengths != self._length32) & (lengths != 0)).reshape(-1))
+        # segments that hold nothing: zero-length ones (padding past a ray's end, too) and
+        # others whose densities the table maps to zero alpha (often a ray's shorter last
+        # one, leaving the grid through air); no quadrature for them
+        nothing = (lengths == 0).reshape(-1)
+        if other.size:
+            f, b = front.reshape(-1)[other], back.reshape(-1)[other]
+            lit = self.tf.max_opacity_between(np.minimum(f, b), np.maximum(f, b)) > 0
+            nothing[other[~lit]] = True
+            other = other[lit]
+        if nothing.any():
+            tau.reshape(-1)[nothing] = 0.0
+            for c in range(3):
+                E[c].reshape(-1)[nothing] = 0.0
         if other.size:
             Ed, td = segment_integrals(self.tf, front.reshape(-1)[other],
                                        back.reshape(-1)[other], lengths.reshape(-1)[other],

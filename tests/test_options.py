@@ -127,6 +127,31 @@ def test_table_lookup_matches_direct_integration():
     np.testing.assert_allclose(np.stack(E, axis=1), Ed, atol=2e-4)
 
 
+def test_short_segments_in_clear_densities_hold_nothing_and_skip_the_quadrature(monkeypatch):
+    # clear up to 0.3: of the shorter segments only those reaching past it are integrated
+    tf = rc.TransferFunction([(0.0, (0, 0, 0, 0)), (0.3, (0.2, 0.4, 1.0, 0.0)),
+                              (0.6, (1.0, 0.8, 0.2, 0.6))])
+    t = pre.table_for(tf, 0.04, 0.1)
+    front = np.float32([0.1, 0.0, 0.25, 0.2, 0.5, 0.1])
+    back = np.float32([0.2, 0.0, 0.35, 0.29, 0.6, 0.1])
+    lengths = np.float32([0.01, 0.02, 0.01, 0.03, 0.04, 0.0])   # one full, one empty
+    integrated = []
+    direct = pre.segment_integrals
+
+    def recording(tf, f, b, length, *args):
+        integrated.extend(zip(f.tolist(), b.tolist()))
+        return direct(tf, f, b, length, *args)
+
+    monkeypatch.setattr(pre, "segment_integrals", recording)
+    E, a, tau = t.segments(front, back, lengths)
+    assert integrated == [(np.float32(0.25), np.float32(0.35))]
+    assert tau[[0, 1, 3, 5]].tolist() == [0.0] * 4
+    assert all(e[[0, 1, 3, 5]].tolist() == [0.0] * 4 for e in E)
+    Ed, td = direct(tf, front[2:3], back[2:3], lengths[2:3], 0.1)
+    np.testing.assert_allclose([tau[2], E[0][2], E[1][2], E[2][2]], [td[0], *Ed[0]], rtol=1e-6)
+    assert tau[2] > 0 and tau[4] > 0
+
+
 def test_tables_are_cached_per_table_length_and_reference():
     a = pre.table_for(PEAK, 0.03, 0.1)
     assert pre.table_for(PEAK, 0.03, 0.1) is a
