@@ -38,6 +38,12 @@ def machine():
             f"NumPy {np.__version__}")
 
 
+def _check_repeat(repeat):
+    if not (isinstance(repeat, (int, np.integer)) and repeat >= 1):
+        raise ValueError(f"repeat (frames timed, the best kept) must be a whole number, 1 or "
+                         f"more; got {repeat!r}")
+
+
 def sample_distance_for(volume, camera, samples_per_ray):
     """The sample distance at which rays that hit take ``samples_per_ray`` samples on average."""
     o, d = camera.pixel_rays(1)
@@ -51,6 +57,7 @@ def speed(volume, tf, camera, methods, sample_distance, repeat=3, threads=None,
 
     ``images``: a dict to receive each method's image (for comparing engines).
     """
+    _check_repeat(repeat)
     o, d = camera.pixel_rays(1)
     rays = _Rays(volume, o.reshape(-1, 3), d.reshape(-1, 3), Settings(sample_distance=sample_distance))
     n_samples = int(rays.n.sum())
@@ -226,6 +233,7 @@ def load_time(shape=(256, 256, 128), repeat=3):
     """Seconds to load a raw uint8 file of ``shape`` (x, y, z) with :func:`load_volume`."""
     from .datasets import load
     from .io import load_volume
+    _check_repeat(repeat)
     nx, ny, nz = shape
     data = load("ct_phantom", size=max(shape)).data[:nx, :ny, :nz]
     with tempfile.TemporaryDirectory() as tmp:

@@ -338,13 +338,14 @@ def build_parser():
     _add_render_args(y)
     y.add_argument("--pixel", nargs=2, type=int, metavar=("ROW", "COL"),
                    help="pixel (row 0 at the top); default the centre")
-    y.add_argument("--decimals", type=int, default=3, help="digits in the table (default 3)")
+    y.add_argument("--decimals", type=_count, default=3, help="digits in the table (default 3)")
     y.add_argument("--csv", help="also write the table to this CSV file")
     y.set_defaults(func=cmd_ray, size=[8])
 
     i = sub.add_parser("info", help="dims, dtype, value range and histogram of a volume")
     _add_volume_args(i)
-    i.add_argument("--bins", type=int, default=256)
+    i.add_argument("--bins", type=_positive, default=256,
+                   help="histogram bins (default 256)")
     i.set_defaults(func=cmd_info)
 
     d = sub.add_parser("datasets", help="list built-in datasets, local volumes and presets")
@@ -352,8 +353,9 @@ def build_parser():
 
     m = sub.add_parser("demo", help="render every built-in dataset with each method")
     m.add_argument("--out", default="out", help="output folder (default out)")
-    m.add_argument("--size", type=int, default=200, help="image size (default 200)")
-    m.add_argument("--sample-distance", type=float, default=0.01)
+    m.add_argument("--size", type=_positive, default=200, help="image size (default 200)")
+    m.add_argument("--sample-distance", type=_positive_float, default=0.01,
+                   help="sample distance (default 0.01)")
     m.set_defaults(func=cmd_demo)
 
     b = sub.add_parser("bench", help="speed benchmarks (not tests)",
@@ -370,13 +372,14 @@ def build_parser():
                         "(accumulate, with and without pre-integration), or both (default)")
     b.add_argument("--peak-width", type=float, default=None,
                    help="accuracy: the narrow peak's width in density (default 0.01)")
-    b.add_argument("--size", type=int, default=None,
+    b.add_argument("--size", type=_positive, default=None,
                    help="image size (default 512 for speed, 64 for accuracy)")
-    b.add_argument("--volume-size", type=int, default=256, help="ct_phantom size (default 256)")
-    b.add_argument("--samples-per-ray", type=float, default=350.0,
+    b.add_argument("--volume-size", type=_positive, default=256, help="ct_phantom size (default 256)")
+    b.add_argument("--samples-per-ray", type=_positive_float, default=350.0,
                    help="sets the sample distance so hit rays take about this many samples")
-    b.add_argument("--repeat", type=int, default=3, help="best of N runs (default 3)")
-    b.add_argument("--threads", type=int, default=None)
+    b.add_argument("--repeat", type=_positive, default=3, help="best of N runs (default 3)")
+    b.add_argument("--threads", type=_positive, default=None,
+                   help="worker threads (default one per core)")
     b.add_argument("--methods", nargs="+", choices=METHODS, default=list(METHODS))
     b.add_argument("--options", action="store_true",
                    help="speed: also time pre-integrated accumulate and the exact maximum")
@@ -387,14 +390,30 @@ def build_parser():
     return p
 
 
-def _count(text):
-    """argparse type: a whole number, 0 or more."""
+def _count(text, least=0):
+    """argparse type: a whole number, ``least`` (0) or more."""
     try:
         value = int(text)
     except ValueError:
         raise argparse.ArgumentTypeError(f"expected a whole number, got {text!r}") from None
-    if value < 0:
-        raise argparse.ArgumentTypeError(f"must be 0 or more, got {value}")
+    if value < least:
+        raise argparse.ArgumentTypeError(f"must be {least} or more, got {value}")
+    return value
+
+
+def _positive(text):
+    """argparse type: a whole number, 1 or more."""
+    return _count(text, least=1)
+
+
+def _positive_float(text):
+    """argparse type: a finite number above 0."""
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a number, got {text!r}") from None
+    if not (np.isfinite(value) and value > 0):
+        raise argparse.ArgumentTypeError(f"must be a number above 0, got {text}")
     return value
 
 

@@ -239,6 +239,31 @@ def test_bench_speed_prints_a_row_per_method_and_option(sandbox):
     assert_nothing_else_written(sandbox)
 
 
+@pytest.mark.parametrize("args, message", [
+    (("bench", "speed", "--size", "-3"), "--size: must be 1 or more, got -3"),
+    (("bench", "speed", "--repeat", "0"), "--repeat: must be 1 or more, got 0"),
+    (("bench", "speed", "--volume-size", "0"), "--volume-size: must be 1 or more, got 0"),
+    (("bench", "speed", "--threads", "0"), "--threads: must be 1 or more, got 0"),
+    (("bench", "speed", "--samples-per-ray", "-1"), "--samples-per-ray: must be a number above 0"),
+    (("bench", "speed", "--samples-per-ray", "nan"), "--samples-per-ray: must be a number above 0"),
+    (("bench", "accuracy", "--size", "0"), "--size: must be 1 or more, got 0"),
+    (("info", "--bins", "0"), "--bins: must be 1 or more, got 0"),
+    (("ray", "--decimals", "-2"), "--decimals: must be 0 or more, got -2"),
+    (("demo", "--size", "0"), "--size: must be 1 or more, got 0"),
+    (("demo", "--sample-distance", "0"), "--sample-distance: must be a number above 0")])
+def test_bad_numbers_are_refused_naming_the_argument(sandbox, args, message):
+    r = run_cli(sandbox, *args)
+    assert r.returncode == 2 and message in r.stderr, r.stderr
+    assert "Traceback" not in r.stderr
+    assert_nothing_else_written(sandbox)     # (demo made its output folder before)
+
+
+def test_bench_speed_refuses_no_repeats_from_python():
+    from raycast_core import bench
+    with pytest.raises(ValueError, match="repeat .* 1 or more; got 0"):
+        bench.speed(None, None, None, ["accumulate"], 0.1, repeat=0)
+
+
 @pytest.mark.parametrize("value", ["-1", "two"])
 def test_bench_pairs_must_be_a_whole_number(sandbox, value):
     r = run_cli(sandbox, "bench", "speed", "--pairs", value)
