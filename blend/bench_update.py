@@ -56,6 +56,9 @@ def main(argv=None):
     ap.add_argument("--changes", type=int, default=20, help="setting changes per case")
     ap.add_argument("--size", type=int, default=256, help="voxels per side of the volume")
     args = ap.parse_args(argv)
+    if args.changes < 1 or args.size < 2:
+        ap.error(f"--changes must be 1 or more and --size 2 or more; got {args.changes} and "
+                 f"{args.size}")
 
     live = _enable(assemble(tempfile.mkdtemp(prefix="raycast_bench_")).parent)
     bpy.ops.wm.read_homefile(use_empty=True)

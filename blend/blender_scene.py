@@ -24,6 +24,18 @@ def eevee_engine(bpy):
     return "BLENDER_EEVEE_NEXT" if "BLENDER_EEVEE_NEXT" in items else "BLENDER_EEVEE"
 
 
+def _check_range(props, name, value):
+    """Refuse a number outside the property's range (Blender would clamp it silently)."""
+    rna = props.bl_rna.properties[name]
+    if rna.type not in {"INT", "FLOAT"}:
+        return
+    values = list(value) if rna.is_array else [value]
+    for v in values:
+        if not (rna.hard_min <= v <= rna.hard_max):
+            raise ValueError(f"{name} must be in [{rna.hard_min:g}, {rna.hard_max:g}]; "
+                             f"got {value!r}")
+
+
 class FigureScene:
     """One Blender scene holding the ray casting objects and a figure camera."""
 
@@ -58,6 +70,7 @@ class FigureScene:
             self._set_table(self._presets()[ov["tf"]])
         for name in PROP_NAMES:
             if name in ov:
+                _check_range(p, name, ov[name])
                 setattr(p, name, ov[name])
         if not any(o.get("raycast_role") == "grid" for o in self.scene.objects):
             with self.bpy.context.temp_override(scene=self.scene):

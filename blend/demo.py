@@ -28,7 +28,7 @@ def main(argv=None):
     p.add_argument("--dataset", default="buckyball",
                    help=f"built-in dataset (default buckyball): "
                         f"{', '.join(rc.datasets.names(include_local=False))}")
-    p.add_argument("--image-size", type=int, default=400,
+    p.add_argument("--image-size", type=cli.positive_int, default=400,
                    help="ray-cast image size (default 400, as the thesis's Render Image)")
     args = p.parse_args(_blender.script_argv() if argv is None else argv)
     t_start = time.perf_counter()

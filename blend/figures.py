@@ -26,7 +26,8 @@ import _blender  # noqa: E402  (sets up sys.path for the core)
 import numpy as np  # noqa: E402
 
 import raycast_core as rc  # noqa: E402
-from raycast_core.cli import DEFAULT_CAMERA_POSITION, DEFAULT_CAMERA_TARGET, write_png  # noqa: E402
+from raycast_core.cli import (DEFAULT_CAMERA_POSITION, DEFAULT_CAMERA_TARGET,  # noqa: E402
+                              positive_int, whole_number, write_png)
 
 ENGINE_TABLE_1 = "Engine (show opacity)"
 
@@ -196,15 +197,15 @@ def parse_args(argv):
     src.add_argument("--dataset", help="the volume for figures 11-16 (default: the real Engine "
                                        "if at hand, else ct_phantom)")
     src.add_argument("--file", help="a volume file for figures 11-16 instead")
-    p.add_argument("--size", type=int, default=256, help="core image size (default 256)")
-    p.add_argument("--blender-size", type=int, default=480,
+    p.add_argument("--size", type=positive_int, default=256, help="core image size (default 256)")
+    p.add_argument("--blender-size", type=positive_int, default=480,
                    help="Blender render width (default 480)")
     p.add_argument("--engine", choices=("workbench", "eevee", "cycles"), default="workbench",
                    help="Blender render engine (default workbench)")
     p.add_argument("--no-blender", action="store_true",
                    help="core images only (also the case when bpy is not available)")
     p.add_argument("--only", nargs="+", metavar="FIG", help="only these figures, e.g. fig11 fig16")
-    p.add_argument("--pixel", nargs=2, type=int, default=(4, 4), metavar=("ROW", "COL"),
+    p.add_argument("--pixel", nargs=2, type=whole_number, default=(4, 4), metavar=("ROW", "COL"),
                    help="pixel of the ray calculation table (8 x 8 screen; default 4 4)")
     return p.parse_args(argv)
 

@@ -16,6 +16,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 import _blender  # noqa: E402
 
 import raycast_core as rc  # noqa: E402
+from raycast_core.cli import positive_float  # noqa: E402
 
 
 def build(bpy, out, dataset=None, file_path=None, overrides=None):
@@ -38,7 +39,8 @@ def main(argv=None):
                           f"{', '.join(rc.datasets.names())}")
     src.add_argument("--file", help="a volume file (.raw, .raw.gz, .npy, .vdb)")
     p.add_argument("--method", choices=rc.METHODS, default="accumulate")
-    p.add_argument("--sample-distance", type=float, default=0.1)
+    p.add_argument("--sample-distance", type=positive_float, default=0.1,
+                   help="distance between samples, 0.005-0.5 (default 0.1)")
     args = p.parse_args(_blender.script_argv() if argv is None else argv)
     if not args.out.endswith(".blend"):
         p.error(f"--out must end in .blend; got {args.out!r}")

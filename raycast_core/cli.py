@@ -338,13 +338,13 @@ def build_parser():
     _add_render_args(y)
     y.add_argument("--pixel", nargs=2, type=int, metavar=("ROW", "COL"),
                    help="pixel (row 0 at the top); default the centre")
-    y.add_argument("--decimals", type=_count, default=3, help="digits in the table (default 3)")
+    y.add_argument("--decimals", type=whole_number, default=3, help="digits in the table (default 3)")
     y.add_argument("--csv", help="also write the table to this CSV file")
     y.set_defaults(func=cmd_ray, size=[8])
 
     i = sub.add_parser("info", help="dims, dtype, value range and histogram of a volume")
     _add_volume_args(i)
-    i.add_argument("--bins", type=_positive, default=256,
+    i.add_argument("--bins", type=positive_int, default=256,
                    help="histogram bins (default 256)")
     i.set_defaults(func=cmd_info)
 
@@ -353,8 +353,8 @@ def build_parser():
 
     m = sub.add_parser("demo", help="render every built-in dataset with each method")
     m.add_argument("--out", default="out", help="output folder (default out)")
-    m.add_argument("--size", type=_positive, default=200, help="image size (default 200)")
-    m.add_argument("--sample-distance", type=_positive_float, default=0.01,
+    m.add_argument("--size", type=positive_int, default=200, help="image size (default 200)")
+    m.add_argument("--sample-distance", type=positive_float, default=0.01,
                    help="sample distance (default 0.01)")
     m.set_defaults(func=cmd_demo)
 
@@ -372,26 +372,31 @@ def build_parser():
                         "(accumulate, with and without pre-integration), or both (default)")
     b.add_argument("--peak-width", type=float, default=None,
                    help="accuracy: the narrow peak's width in density (default 0.01)")
-    b.add_argument("--size", type=_positive, default=None,
+    b.add_argument("--size", type=positive_int, default=None,
                    help="image size (default 512 for speed, 64 for accuracy)")
-    b.add_argument("--volume-size", type=_positive, default=256, help="ct_phantom size (default 256)")
-    b.add_argument("--samples-per-ray", type=_positive_float, default=350.0,
+    b.add_argument("--volume-size", type=positive_int, default=256, help="ct_phantom size (default 256)")
+    b.add_argument("--samples-per-ray", type=positive_float, default=350.0,
                    help="sets the sample distance so hit rays take about this many samples")
-    b.add_argument("--repeat", type=_positive, default=3, help="best of N runs (default 3)")
-    b.add_argument("--threads", type=_positive, default=None,
+    b.add_argument("--repeat", type=positive_int, default=3, help="best of N runs (default 3)")
+    b.add_argument("--threads", type=positive_int, default=None,
                    help="worker threads (default one per core)")
     b.add_argument("--methods", nargs="+", choices=METHODS, default=list(METHODS))
     b.add_argument("--options", action="store_true",
                    help="speed: also time pre-integrated accumulate and the exact maximum")
-    b.add_argument("--pairs", type=_count, default=5,
+    b.add_argument("--pairs", type=whole_number, default=5,
                    help="speed, with vtk installed: frames of ours and VTK's alternated, "
                         "for the ratio of the two (default 5; 0: none)")
     b.set_defaults(func=cmd_bench)
     return p
 
 
-def _count(text, least=0):
-    """argparse type: a whole number, ``least`` (0) or more."""
+# argparse types for numbers (the scripts in blend/ use them too)
+def whole_number(text, least=0):
+    """argparse type: a whole number, ``least`` (0) or more.
+
+    >>> whole_number("3")
+    3
+    """
     try:
         value = int(text)
     except ValueError:
@@ -401,12 +406,12 @@ def _count(text, least=0):
     return value
 
 
-def _positive(text):
+def positive_int(text):
     """argparse type: a whole number, 1 or more."""
-    return _count(text, least=1)
+    return whole_number(text, least=1)
 
 
-def _positive_float(text):
+def positive_float(text):
     """argparse type: a finite number above 0."""
     try:
         value = float(text)
