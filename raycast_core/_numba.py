@@ -326,7 +326,6 @@ if _AVAILABLE:  # pragma: no branch
         # returns tau
         c0 = np.empty(4)
         c1 = np.empty(4)
-        num = np.empty(3)
         gauss_u = (0.5 - 0.5 * math.sqrt(0.6), 0.5, 0.5 + 0.5 * math.sqrt(0.6))
         gauss_w = (5.0 / 18.0, 8.0 / 18.0, 5.0 / 18.0)
         K = keys64.shape[0]
@@ -357,21 +356,20 @@ if _AVAILABLE:  # pragma: no branch
             _rgba64_in(keys64, cols64, min(max(front + span * cuts[m + 1], 0.0), 1.0), i, c1)
             if c0[3] <= 0.0 and c1[3] <= 0.0:
                 continue        # clear all along (alpha is linear): adds nothing to E or tau
-            t = _mean_depth(min(c0[3], 1.0), min(c1[3], 1.0)) * (dx * scale)
-            o = -math.expm1(-t)
-            T = math.exp(-before)
-            # = preintegration._emitted_colour: RGB weighted by -ln(1 - a), 3-point Gauss
-            den = 0.0
+            # = preintegration._piece_weights
+            a0 = min(c0[3], 1.0)
+            a1 = min(c1[3], 1.0)
+            k = dx * scale
+            t = _mean_depth(a0, a1) * k
+            mean = 0.0
             for g in range(3):
                 u = gauss_u[g]
-                a = min(c0[3] + u * (c1[3] - c0[3]), 1.0)
-                sg = min(gauss_w[g] * (np.inf if a >= 1.0 else -math.log1p(-a)), 1e300)
-                den += sg
-                for c in range(3):
-                    num[c] = (num[c] if g else 0.0) + sg * (c0[c] + u * (c1[c] - c0[c]))
+                mean += gauss_w[g] * math.exp(-((u * k) * _mean_depth(a0, a0 + u * (a1 - a0))))
+            slope = mean - math.exp(-t)
+            o = -math.expm1(-t)
+            T = math.exp(-before)
             for c in range(3):
-                col = num[c] / den if den > 0 else (c0[c] + c1[c]) / 2.0
-                E[c] += T * o * col
+                E[c] += T * (c0[c] * o + (c1[c] - c0[c]) * slope)
             before += t
         return before
 

@@ -22,8 +22,9 @@ integrated directly by the same quadrature.
 The quadrature cuts each segment into :data:`SUBSTEPS` equal pieces, and again wherever its
 density crosses a key of the table (where the table has a kink), so that the table's RGBA is
 linear in each piece: a piece's optical depth is then exact (the mean of -ln(1 - a) over a
-linear a has a closed form), its colour is the mean of its ends', and the pieces are
-composited exactly (float64). A piece is opaque only where a = 1 on all of it. Where the table's alpha is 0 on the whole density interval of a
+linear a has a closed form), its colour integral is exact but for one smooth integral of the
+attenuation (:func:`_piece_weights`, 3-point Gauss-Legendre), and the pieces are composited
+exactly (float64). A piece is opaque only where a = 1 on all of it. Where the table's alpha is 0 on the whole density interval of a
 segment, its entries are exactly 0 (so empty-space skipping changes nothing).
 
 >>> from raycast_core.transfer import TransferFunction
@@ -43,8 +44,10 @@ __all__ = ["TABLE_SIZE", "SUBSTEPS", "PreintegrationTable", "table_for", "segmen
 
 #: Density grid points per axis of a table.
 TABLE_SIZE = 256
-#: Sub-segments of the quadrature of one segment.
-SUBSTEPS = 32
+#: Sub-segments of the quadrature of one segment (with the exact colour rule of
+#: :func:`_piece_weights`, 8 are closer to a converged quadrature than 32 were with the
+#: extinction-weighted mean colour: within 2e-5 on narrow peaks, 1e-4 where alpha reaches 1)
+SUBSTEPS = 8
 # optical depth standing for opaque (as in compositing)
 _TAU_MAX = 80.0
 _CACHE_SIZE = 8
@@ -95,19 +98,15 @@ def segment_integrals(tf, front, back, length, reference_distance, substeps=SUBS
         d0 = np.clip(fs + span * cuts[:, :-1], 0.0, 1.0)
         d1 = np.clip(fs + span * cuts[:, 1:], 0.0, 1.0)
         a0, a1 = [np.minimum(line.channel(3, d), 1.0) for d in (d0, d1)]
-        t = _mean_depth(a0, a1)
-        with np.errstate(invalid="ignore"):
-            t *= dx * (L[sl] / reference_distance)[:, None]
-        t[dx == 0] = 0.0               # (an empty piece, also where it is opaque)
-        o = -np.expm1(-t)
+        k = dx * (L[sl] / reference_distance)[:, None]   # piece length / reference distance
+        t, o, g = _piece_weights(a0, a1, k, dx == 0)
         before = np.zeros_like(t)
         np.cumsum(t[:, :-1], axis=1, out=before[:, 1:])
         T = np.exp(-before)
-        # the colour at the piece's extinction-weighted mean position (RGB is linear there)
-        d_emit = d0 + _emission_weight(a0, a1) * (d1 - d0)
-        w = T * o
+        # RGB is linear along a piece: E = c0 o + (c1 - c0) g
         for c in range(3):
-            E[sl, c] = np.einsum("km,km->k", w, line.channel(c, d_emit))
+            c0, c1 = line.channel(c, d0), line.channel(c, d1)
+            E[sl, c] = np.einsum("km,km->k", T, c0 * o + (c1 - c0) * g)
         tau[sl] = before[:, -1] + t[:, -1]
     return E, tau
 
@@ -145,20 +144,26 @@ _GAUSS_U = np.array([0.5 - 0.5 * np.sqrt(0.6), 0.5, 0.5 + 0.5 * np.sqrt(0.6)])
 _GAUSS_W = np.array([5.0, 8.0, 5.0]) / 18.0
 
 
-def _emission_weight(a0, a1):
-    """Where along a piece (0: its start, 1: its end) its colour is taken: the mean position
-    weighted by -ln(1 - a), for a linear from a0 to a1 (3-point Gauss-Legendre). RGB is
-    linear along the piece, so this is its colour weighted by the extinction."""
-    num = 0.0
-    den = 0.0
-    for u, w in zip(_GAUSS_U, _GAUSS_W):
-        a = np.minimum(a0 + u * (a1 - a0), 1.0)
-        with np.errstate(divide="ignore"):
-            s = np.minimum(w * -np.log1p(-a), 1e300)
-        num = num + s * u
-        den = den + s
-    with np.errstate(invalid="ignore", divide="ignore"):
-        return np.where(den > 0, num / den, 0.5)
+def _piece_weights(a0, a1, k, empty):
+    """Optical depth ``t``, opacity ``o`` and colour slope weight ``g`` of pieces whose
+    opacity runs linearly from ``a0`` to ``a1`` over ``k`` reference distances (``empty``:
+    pieces of no length, which hold nothing).
+
+    With u in [0, 1] along the piece and tau(u) its optical depth up to u, a colour
+    c0 + (c1 - c0) u emits ``int exp(-tau) dtau c = c0 o + (c1 - c0) g``, where integrating
+    by parts gives ``g = int_0^1 exp(-tau(u)) du - exp(-t)``: exact but for that smooth
+    integral (3-point Gauss-Legendre). ``tau(u) = k u m(a0, a(u))``, m the mean depth.
+    """
+    with np.errstate(invalid="ignore"):
+        t = _mean_depth(a0, a1) * k
+        t[empty] = 0.0            # (also where it is opaque)
+        mean = np.zeros_like(t)
+        for u, w in zip(_GAUSS_U, _GAUSS_W):
+            tu = (u * k) * _mean_depth(a0, a0 + u * (a1 - a0))
+            tu[empty] = 0.0
+            mean += w * np.exp(-tu)
+    e = np.exp(-t)
+    return t, -np.expm1(-t), mean - e
 
 
 def _mean_depth(a0, a1):

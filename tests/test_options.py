@@ -457,7 +457,7 @@ def test_jitter_seed_changes_the_noise_not_the_picture():
 
 
 def test_segment_integrals_cut_at_the_keys_so_a_narrow_peak_is_integrated():
-    # a peak 0.004 wide crossed by a segment from density 0 to 1: 32 even pieces would put
+    # a peak 0.004 wide crossed by a segment from density 0 to 1: even pieces would put
     # one midpoint near it at best; pieces cut at its keys integrate it to the quadrature's
     # smooth error. Reference: 200,000 even pieces.
     tf = rc.TransferFunction([(0.0, (0, 0, 0, 0)), (0.4013, (1, 0.2, 0, 0)),
@@ -469,6 +469,45 @@ def test_segment_integrals_cut_at_the_keys_so_a_narrow_peak_is_integrated():
     np.testing.assert_allclose(E, Eb, atol=1e-5)
     # front to back and back to front cross the same medium
     assert tau[0] == pytest.approx(tau[1], rel=1e-12)
+
+
+@pytest.mark.parametrize("a0, a1, c0, c1, k", [
+    (0.0, 0.8, 0.0, 1.0, 0.1), (0.3, 0.31, 1.0, 0.2, 0.05), (0.6, 0.1, 0.5, 0.9, 0.2),
+    (0.2, 0.2, 0.0, 1.0, 0.1)])
+def test_a_pieces_colour_integral_is_the_brute_force_one(a0, a1, c0, c1, k):
+    # emission int exp(-tau) dtau c over a piece with a and c linear, against 10^6 midpoint
+    # steps; exact but for one smooth integral of the attenuation
+    n = 1_000_000
+    u = (np.arange(n) + 0.5) / n
+    d_tau = -np.log1p(-(a0 + (a1 - a0) * u)) * k / n
+    tau = np.cumsum(d_tau) - d_tau / 2
+    want = np.sum(np.exp(-tau) * d_tau * (c0 + (c1 - c0) * u))
+    t, o, g = pre._piece_weights(np.array([a0]), np.array([a1]), np.array([k]),
+                                 np.array([False]))
+    assert t[0] == pytest.approx(tau[-1] + d_tau[-1] / 2, rel=1e-9)
+    assert c0 * o[0] + (c1 - c0) * g[0] == pytest.approx(want, rel=2e-4, abs=1e-12)
+
+
+def test_an_opaque_piece_emits_its_front_colour_and_an_empty_one_nothing():
+    t, o, g = pre._piece_weights(np.array([1.0, 0.5]), np.array([1.0, 0.5]),
+                                 np.array([0.1, 0.0]), np.array([False, True]))
+    assert t.tolist() == [np.inf, 0.0] and o.tolist() == [1.0, 0.0] and g.tolist() == [0.0, 0.0]
+
+
+@pytest.mark.parametrize("table, atol", [("peak", 2e-5), ("narrow", 2e-5), ("opaque", 1e-4)])
+def test_the_default_quadrature_is_close_to_a_converged_one(table, atol):
+    # the per-piece colour rule before (the extinction-weighted mean colour, 32 pieces) was
+    # off by up to 1e-4, 4e-5 and 1.8e-4 on these; where alpha reaches 1 (at 0.5 in
+    # "opaque") the attenuation's integrand is least smooth
+    tf = {"peak": PEAK, "narrow": accuracy.narrow_peak_table(0.5),
+          "opaque": rc.TransferFunction([(0.0, (1, 0, 0, 0)), (0.5, (0, 1, 0, 1.0)),
+                                         (1.0, (0, 0, 1, 0.5))])}[table]
+    rng = np.random.default_rng(3)
+    f, b = rng.random(300), rng.random(300)
+    E, tau = pre.segment_integrals(tf, f, b, 0.1, 0.1)
+    Eb, taub = pre.segment_integrals(tf, f, b, 0.1, 0.1, substeps=2000)
+    np.testing.assert_allclose(tau, taub, rtol=1e-9)      # exact either way
+    np.testing.assert_allclose(E, Eb, atol=atol)
 
 
 def test_a_pieces_optical_depth_is_exact_for_a_linear_opacity():
