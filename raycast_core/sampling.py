@@ -14,11 +14,14 @@ _MERGE_TOLERANCE = 1e-6
 
 _constants = OrderedDict()
 _constants_lock = threading.Lock()
+# cached constant buffers: 16 values (a volume's clamps need up to 8), each of this many
+# elements (the march's blocks are about 1 << 17): 16 MB of float32
+_CONSTANT_SIZE = 1 << 18
 
 
 def _constant(value, like):
     """A read-only array of ``value`` with the shape and dtype of ``like``: a view of a cached
-    buffer (the 16 last used values are kept).
+    buffer (for arrays larger than the cache's buffers, a 0-d array that broadcasts).
 
     NumPy 1.26's ``maximum`` and ``minimum`` run a slow loop against a scalar; against a
     contiguous array they are about 2.5x faster (0.21 against 0.56 ns an element here).
@@ -27,10 +30,12 @@ def _constant(value, like):
     array([[2., 2., 2.],
            [2., 2., 2.]], dtype=float32)
     """
+    if like.size > _CONSTANT_SIZE:
+        return np.array(value, like.dtype)
     key = (like.dtype.str, float(value))
     buf = _constants.get(key)
-    if buf is None or buf.size < like.size:
-        buf = np.full(max(like.size, 1 << 17), value, like.dtype)
+    if buf is None:
+        buf = np.full(_CONSTANT_SIZE, value, like.dtype)
         buf.flags.writeable = False
         with _constants_lock:
             _constants[key] = buf
