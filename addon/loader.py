@@ -9,6 +9,7 @@ responsive; headless it runs synchronously.
 
 import os
 import threading
+import time
 
 from . import raycast_core as rc
 
@@ -72,18 +73,21 @@ class Job:
         self.progress = 0.0
         self.result = None
         self.error = None
+        self.seconds = None     # how long the function ran, once done
 
     def _set_progress(self, fraction):
         self.progress = float(fraction)
 
     def run(self):
         """Run the function in the calling thread (also what the thread does)."""
+        t0 = time.perf_counter()
         try:
             self.result = self._fn(*self._args, progress=self._set_progress,
                                    cancel=self._cancel.is_set, **self._kwargs)
         except BaseException as exc:  # handed to the main thread, which reports it
             self.error = exc
         finally:
+            self.seconds = time.perf_counter() - t0
             self._done.set()
         return self
 

@@ -347,6 +347,8 @@ class RAYCAST_PT_render(_Panel, bpy.types.Panel):
             row = layout.row()
             row.scale_y = 1.3
             row.operator("raycast.render_image", icon="RENDER_STILL")
+            if p.last_render:
+                layout.label(text=p.last_render, icon="TIME")
         col = layout.column(align=True)
         col.operator("raycast.open_image", icon="IMAGE_DATA").image = "RENDER"
         col.operator("raycast.fly_to_camera", icon="VIEW_CAMERA")

@@ -268,6 +268,10 @@ class RayCastingSettings(bpy.types.PropertyGroup):
         max=1.0, default=0.0, subtype="FACTOR", options={"SKIP_SAVE"})
     render_count: IntProperty(
         name="Images Rendered", description="Images rendered in this file", min=0, default=0)
+    last_render: StringProperty(
+        name="Last Render", description="Size, time and engine of the last rendered image "
+        "(the compiled Numba engine where Numba is installed in Blender's Python, else NumPy)",
+        options={"SKIP_SAVE"})
 
     # -- ray calculation
     ray_table_page: IntProperty(

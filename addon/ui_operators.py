@@ -9,6 +9,7 @@ Esc cancels; headless it runs synchronously.
 """
 
 import os
+import time
 
 import bpy
 from bpy.props import (EnumProperty, FloatProperty, FloatVectorProperty,
@@ -558,6 +559,12 @@ def render_to_image(scene, width=None, height=None, progress=None, cancel=None,
     return finish_render(scene, pixels, save_png)
 
 
+def render_summary(width, height, seconds, engine):
+    """What Render Image says of an image: its size, time and engine."""
+    name = {"numba": "Numba, compiled", "numpy": "NumPy"}[engine]
+    return f"Rendered {width} x {height} in {seconds:.2f} s ({name})"
+
+
 def _render_job(vol, tf, cam, settings, progress=None, cancel=None):
     return rc.render(vol, tf, cam, settings, progress=progress, cancel=cancel)
 
@@ -585,10 +592,12 @@ class RAYCAST_OT_render_image(_JobModal, bpy.types.Operator):
         except _ERRORS as exc:
             self.report({"ERROR"}, str(exc))
             return {"CANCELLED"}
+        self._engine = rc.engine_used(inputs[0], inputs[3])
         if _can_run_modal(context):
             return self.start_job(context, loader.Job(_render_job, *inputs))
         wm = context.window_manager
         wm.progress_begin(0, 100)
+        t0 = time.perf_counter()
         try:
             pixels = rc.render(*inputs, progress=lambda f: wm.progress_update(100.0 * f))
         except _ERRORS as exc:
@@ -596,7 +605,7 @@ class RAYCAST_OT_render_image(_JobModal, bpy.types.Operator):
             return {"CANCELLED"}
         finally:
             wm.progress_end()
-        return self._finish(context, pixels)
+        return self._finish(context, pixels, time.perf_counter() - t0)
 
     def job_finished(self, context, job):
         if isinstance(job.error, rc.RenderCancelled):
@@ -605,16 +614,18 @@ class RAYCAST_OT_render_image(_JobModal, bpy.types.Operator):
         if job.error is not None:
             self.report({"ERROR"}, str(job.error))
             return {"CANCELLED"}
-        return self._finish(context, job.result)
+        return self._finish(context, job.result, job.seconds)
 
-    def _finish(self, context, pixels):
+    def _finish(self, context, pixels, seconds):
         try:
             img, path = finish_render(context.scene, pixels)
         except _ERRORS as exc:
             self.report({"ERROR"}, str(exc))
             return {"CANCELLED"}
         w, h = img.size
-        self.report({"INFO"}, f"Rendered {w} x {h}" + (f", saved {path}" if path else ""))
+        info = render_summary(w, h, seconds, self._engine)
+        context.scene.raycast.last_render = info
+        self.report({"INFO"}, info + (f"; saved {path}" if path else ""))
         return {"FINISHED"}
 
 

@@ -13,7 +13,7 @@ import numpy as np  # noqa: F401  (used by the doctest above)
 from .camera import Camera
 from .compositing import FORMULAS, LEGEND, Composite, composite
 from .record import RayRecord, cast_pixel, cast_ray, cast_rays, formulas
-from .render import RenderCancelled, render, render_rays
+from .render import RenderCancelled, engine_used, render, render_rays
 from .sampling import intersect_box, intersect_volume, sample, segment_samples
 from .settings import METHODS, Settings
 from .transfer import Histogram, TransferFunction, correct_opacity, histogram
@@ -25,8 +25,8 @@ from .io import LoadCancelled, load_volume, save_volume
 __all__ = [
     "Camera", "Composite", "FORMULAS", "Histogram", "LEGEND", "LoadCancelled", "METHODS", "RayRecord",
     "RenderCancelled", "Settings", "TransferFunction", "Volume", "cast_pixel", "cast_ray",
-    "cast_rays", "composite", "correct_opacity", "datasets", "formulas", "histogram",
-    "intersect_box", "intersect_volume", "load_volume", "render", "render_rays", "sample",
-    "save_volume", "segment_samples",
+    "cast_rays", "composite", "correct_opacity", "datasets", "engine_used", "formulas",
+    "histogram", "intersect_box", "intersect_volume", "load_volume", "render", "render_rays",
+    "sample", "save_volume", "segment_samples",
 ]
 __version__ = "0.1.0"

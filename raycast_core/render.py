@@ -10,7 +10,7 @@ from .compositing import method_state
 from .sampling import Macrocells, _Sampler, _to_index, intersect_box, sample_count
 from .settings import Settings
 
-__all__ = ["render", "render_rays", "RenderCancelled"]
+__all__ = ["render", "render_rays", "engine_used", "RenderCancelled"]
 
 # samples per block of (rays x consecutive samples): keeps the temporaries cache-sized
 _BLOCK_SAMPLES = 1 << 17
@@ -544,6 +544,20 @@ def _engine(engine, settings, volume):
             raise ValueError(f"engine='numba': {why}; use engine='numpy' or convert the data")
         return None   # auto: the NumPy path takes every dtype
     return _numba.kernel_for(settings)
+
+
+def engine_used(volume, settings=None, engine=None):
+    """The engine :func:`render` takes for ``volume`` and ``settings``: 'numpy' or 'numba'.
+
+    ``engine`` as :func:`render`'s: None or 'auto' (also ``RAYCAST_ENGINE``) is 'numba' where
+    Numba is installed and its kernels read the volume's dtype, else 'numpy'.
+
+    >>> import numpy as np
+    >>> from raycast_core import Volume
+    >>> engine_used(Volume(np.zeros((2, 2, 2), np.uint8)), engine="numpy")
+    'numpy'
+    """
+    return "numpy" if _engine(engine, settings or Settings(), volume) is None else "numba"
 
 
 def render(volume, tf, camera, settings=None, progress=None, cancel=None, threads=None,

@@ -123,6 +123,27 @@ def test_engine_numpy_is_used_without_numba(monkeypatch):
 needs_numba = pytest.mark.skipif(not _numba.available(), reason="numba is not installed")
 
 
+def test_engine_used_names_the_engine_render_takes(monkeypatch):
+    vol = corner_blobs(8)
+    assert rc.engine_used(vol, engine="numpy") == "numpy"
+    monkeypatch.setattr(_numba, "_AVAILABLE", False)
+    assert rc.engine_used(vol) == "numpy"
+    with pytest.raises(RuntimeError, match="Numba"):
+        rc.engine_used(vol, engine="numba")
+    with pytest.raises(ValueError, match="engine must be one of auto, numpy, numba"):
+        rc.engine_used(vol, engine="fast")
+
+
+@needs_numba
+def test_engine_used_is_numba_where_its_kernels_read_the_data(monkeypatch):
+    monkeypatch.delenv("RAYCAST_ENGINE", raising=False)
+    assert rc.engine_used(corner_blobs(8)) == "numba"
+    big_endian = rc.Volume(np.zeros((4, 4, 4), ">u2"))
+    assert rc.engine_used(big_endian) == "numpy"           # auto falls back
+    monkeypatch.setenv("RAYCAST_ENGINE", "numpy")
+    assert rc.engine_used(corner_blobs(8)) == "numpy"
+
+
 @needs_numba
 @pytest.mark.parametrize("tf", [CLEAR_LOW, BAND], ids=["clear_low", "band"])
 @pytest.mark.parametrize("options", OPTIONS, ids=IDS)

@@ -207,6 +207,12 @@ def test_progress_bars_and_warnings_draw(ext, scene):
     assert "raycast.render_image" not in render.operator_ids()
     p.loading = p.rendering = False
     p.load_progress = p.render_progress = 0.0
+    # after a render, the panel says what it took
+    render = ui.draw(_mod(ext, "panels").RAYCAST_PT_render)
+    assert not any(t.startswith("Rendered") for t in render.texts())
+    p.last_render = "Rendered 40 x 30 in 0.12 s (NumPy)"
+    assert "Rendered 40 x 30 in 0.12 s (NumPy)" in ui.draw(
+        _mod(ext, "panels").RAYCAST_PT_render).texts()
     # many samples: the sample distance warns
     monkey = ext.live.timing(scene)
     assert monkey["samples"] < ext.live.MANY_SAMPLES

@@ -6,6 +6,7 @@ flying to the camera and playing the animation."""
 import importlib
 import json
 import os
+import re
 from pathlib import Path
 
 import numpy as np
@@ -490,6 +491,32 @@ def test_render_image_with_progress_into_a_blender_image(ext, scene, tmp_path):
     assert png.shape == (30, 40, 4)
     assert np.allclose(png / 255.0, image_pixels(img), atol=0.5 / 255 + 1e-6)
     assert not p.rendering and p.render_progress == 0.0
+    # what it says of the image: size, time and engine (NumPy: bpy brings no Numba here)
+    engine = "Numba, compiled" if ext.rc.engine_used(vol, settings) == "numba" else "NumPy"
+    assert re.fullmatch(rf"Rendered 40 x 30 in \d+\.\d\d s \({engine}\)", p.last_render)
+
+
+def test_render_image_takes_the_compiled_engine_where_blender_has_numba(ext, scene):
+    # Blender brings no Numba; installed into its Python (pip install numba), Render Image
+    # uses the compiled kernels, with the NumPy path's image (runs where bpy and numba are
+    # installed together, e.g. python -m venv, pip install -r requirements.lock numba)
+    if not ext.rc._numba.available():
+        pytest.skip("numba is not installed next to bpy")
+    p = scene.raycast
+    p.render_width, p.render_height = 32, 24
+    assert bpy.ops.raycast.render_image() == {"FINISHED"}
+    assert p.last_render.endswith("(Numba, compiled)")
+    vol, tf, cam, settings = ext.live.core_inputs(scene, 32, 24)
+    want = np.clip(ext.rc.render(vol, tf, cam, settings, engine="numpy"), 0, 1)
+    img = mod(ext, "preview_image").find_image("render")
+    assert np.allclose(image_pixels(img), want, atol=0.5 / 255 + 1e-6)
+
+
+def test_render_summary_gives_size_time_and_engine(ext):
+    ops = mod(ext, "ui_operators")
+    assert ops.render_summary(400, 300, 1.234, "numpy") == "Rendered 400 x 300 in 1.23 s (NumPy)"
+    assert (ops.render_summary(64, 64, 0.05, "numba")
+            == "Rendered 64 x 64 in 0.05 s (Numba, compiled)")
 
 
 def test_render_default_size_is_400(ext, empty_scene):
