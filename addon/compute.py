@@ -37,7 +37,9 @@ def settings_from_props(p):
                        early_ray_termination=p.early_ray_termination,
                        opacity_correction=p.opacity_correction,
                        reference_distance=p.reference_distance,
-                       background=tuple(p.background), supersampling=p.supersampling)
+                       background=tuple(p.background), supersampling=p.supersampling,
+                       preintegrated=p.preintegrated, exact_maximum=p.exact_maximum,
+                       hit_refinement=p.hit_refinement, jitter=p.jitter)
 
 
 def transfer_function_from_props(p):

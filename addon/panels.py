@@ -174,6 +174,16 @@ class RAYCAST_PT_ray_casting(_Panel, bpy.types.Panel):
         row = layout.row()
         row.active = p.supersampling > 1
         row.prop(p, "draw_sub_rays")
+        # the option that buys accuracy for the chosen method, then jitter (any method)
+        box = layout.box()
+        box.label(text="Accuracy:")
+        if p.method == "accumulate":
+            box.prop(p, "preintegrated")
+        elif p.method == "maximum":
+            box.prop(p, "exact_maximum")
+        elif p.method == "first":
+            box.prop(p, "hit_refinement")
+        box.prop(p, "jitter")
         layout.label(text="Pixel Screen:")
         row = layout.row(align=True)
         row.prop(p, "screen_width", text="X")
@@ -418,7 +428,11 @@ class RAYCAST_PT_ray_calculation_formulas(_Panel, bpy.types.Panel):
         col.scale_y = 0.8
         col.label(text=f"{p.method.title()}:")
         import textwrap
-        for line in ray_calc.formula_lines(p.method):
+        try:
+            settings = compute.settings_from_props(p)   # with the options' notes
+        except ValueError:
+            settings = None
+        for line in ray_calc.formula_lines(p.method, settings):
             for part in textwrap.wrap(line, max(16, _chars(context) - 3),
                                       subsequent_indent="      ") or [""]:
                 col.label(text=part)

@@ -188,6 +188,27 @@ class RayCastingSettings(bpy.types.PropertyGroup):
     draw_sub_rays: BoolProperty(
         name="Draw Sub-Rays", description="Draw every supersampling ray instead of one ray "
         "per pixel", default=False, update=_changed)
+    # accuracy options (the core's Settings; bench accuracy measures each)
+    preintegrated: BoolProperty(
+        name="Pre-Integrated", description="Accumulate: take each segment between two "
+        "samples from a table integrated over its front and back density (Engel, Kraus and "
+        "Ertl 2001), so a narrow peak of the table is not stepped over", default=False,
+        update=_changed)
+    exact_maximum: BoolProperty(
+        name="Exact Maximum", description="Maximum: the largest density of the trilinear "
+        "field anywhere along the ray, not only at the samples", default=False,
+        update=_changed)
+    hit_refinement: EnumProperty(
+        name="Hit Refinement", description="First: where the ray meets the density matching "
+        "value between the two samples around it", items=[
+            ("none", "Sample", "The first sample at or past the value"),
+            ("linear", "Linear", "Interpolate the crossing between the two samples"),
+            ("bisect", "Bisect", "Bisect the trilinear field between the two samples")],
+        default="none", update=_changed)
+    jitter: BoolProperty(
+        name="Jitter", description="Shift each ray's samples by its own random offset within "
+        "their segments: noise instead of wood-grain banding", default=False,
+        update=_changed)
     background: FloatVectorProperty(
         name="Background", description="The colour behind the voxel grid (display values, "
         "as in the core's images)", subtype="COLOR_GAMMA",

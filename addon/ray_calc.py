@@ -20,9 +20,10 @@ def legend():
     return list(LEGEND)
 
 
-def formula_lines(method):
-    """The formulas of a compositing method, one line each (C_0 = (0, 0, 0), O_0 = 0)."""
-    return ["C_0 = (0, 0, 0),  O_0 = 0"] + rc.formulas(method).split("\n")
+def formula_lines(method, settings=None):
+    """The formulas of a compositing method, one line each (C_0 = (0, 0, 0), O_0 = 0); with
+    ``settings`` (``rc.Settings``), also what its accuracy options change."""
+    return ["C_0 = (0, 0, 0),  O_0 = 0"] + rc.formulas(method, settings).split("\n")
 
 
 def page_count(n_rows, per_page):

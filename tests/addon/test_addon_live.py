@@ -33,6 +33,30 @@ def test_setting_change_recasts(ext, scene):
                        to_linear(img.reshape(-1, 4)), atol=1e-4)  # fov from cam.angle here
 
 
+@pytest.mark.parametrize("method, option, value", [
+    ("accumulate", "preintegrated", True), ("maximum", "exact_maximum", True),
+    ("first", "hit_refinement", "bisect"), ("accumulate", "jitter", True)])
+def test_accuracy_options_reach_the_core_and_recolour_the_screen(ext, scene, method, option,
+                                                                 value):
+    p = scene.raycast
+    p.method = method
+    p.density_matching_value = 0.3
+    before = attr(obj(scene, "screen").data, "raycast_color").copy()
+    setattr(p, option, value)
+    settings = ext.live.frame(scene).settings
+    assert getattr(settings, option) == value
+    assert all(getattr(r.settings, option) == value for r in ext.live.frame(scene).records)
+    assert getattr(core_inputs(ext, scene)[3], option) == value
+    # the screen is the core's image with the option (the add-on's own rays: jitter's
+    # offsets hash each ray's exact origin and direction)
+    vol, tf, cam, s = ext.live.core_inputs(scene)
+    img = ext.rc.render(vol, tf, cam, s)
+    after = attr(obj(scene, "screen").data, "raycast_color")
+    assert np.allclose(after, to_linear(img.reshape(-1, 4)), atol=1e-4)
+    if option != "hit_refinement":    # (refinement moves the hit, not first's colour, f(Y))
+        assert not np.allclose(after, before, atol=1e-4)
+
+
 def test_table_edit_recolours(ext, scene):
     rows = scene.raycast.transfer_function
     assert len(rows) >= 2

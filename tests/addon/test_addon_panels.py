@@ -152,6 +152,17 @@ def test_controls_active_only_for_their_method(ext, scene):
     assert ui.draw(panel).layout_flag("draw_sub_rays") is True
 
 
+@pytest.mark.parametrize("method, option", [
+    ("accumulate", "preintegrated"), ("average", None), ("maximum", "exact_maximum"),
+    ("first", "hit_refinement")])
+def test_each_method_shows_its_accuracy_option_and_jitter(ext, scene, method, option):
+    scene.raycast.method = method
+    shown = _props_of(ui.draw(_mod(ext, "panels").RAYCAST_PT_ray_casting))
+    options = {"preintegrated", "exact_maximum", "hit_refinement"}
+    assert shown & options == ({option} if option else set())
+    assert "jitter" in shown
+
+
 def test_ray_calculation_draws_table_pages_and_termination(ext, scene):
     p = scene.raycast
     p.transfer_function[-1].color = (1.0, 1.0, 1.0, 1.0)
@@ -181,6 +192,25 @@ def test_ray_calculation_draws_table_pages_and_termination(ext, scene):
     assert "Page 1 of" in joined
     main = ui.draw(_mod(ext, "panels").RAYCAST_PT_ray_calculation)
     assert f"T at sample {rec.termination_index + 1}" in main.texts()
+
+
+@pytest.mark.parametrize("method, option, value, note", [
+    ("accumulate", "preintegrated", True, "pre-integrated: row n is segment n"),
+    ("maximum", "exact_maximum", True, "exact maximum: max over the chord"),
+    ("first", "hit_refinement", "bisect", "hit: bisection of the trilinear density"),
+    ("average", "jitter", True, "jitter: each ray's samples sit at one random fraction")])
+def test_ray_calculation_draws_each_accuracy_option(ext, scene, method, option, value, note):
+    p = scene.raycast
+    p.method, p.density_matching_value = method, 0.3
+    setattr(p, option, value)
+    frame = ext.live.frame(scene)
+    i = next(k for k, r in enumerate(frame.records) if len(r) > 3)
+    bpy.ops.raycast.select_pixel(row=i // p.screen_width, col=i % p.screen_width)
+    table = ui.draw(_mod(ext, "panels").RAYCAST_PT_ray_calculation_table, width=600)
+    first = frame.records[i].table()[0]
+    assert f"{first['density']:.3f}" in table.texts()
+    formulas = ui.draw(_mod(ext, "panels").RAYCAST_PT_ray_calculation_formulas, width=2000)
+    assert note in formulas.texts()
 
 
 def test_sub_rays_and_misses_draw(ext, scene):

@@ -33,7 +33,9 @@ def core_inputs(ext, scene):
                            density_matching_value=p.density_matching_value,
                            opacity_correction=p.opacity_correction,
                            reference_distance=p.reference_distance,
-                           background=tuple(p.background), supersampling=p.supersampling)
+                           background=tuple(p.background), supersampling=p.supersampling,
+                           preintegrated=p.preintegrated, exact_maximum=p.exact_maximum,
+                           hit_refinement=p.hit_refinement, jitter=p.jitter)
     return vol, tf, cam, settings
 
 
