@@ -143,10 +143,11 @@ def main():
         if not any(e in f for f in failures):
             failures.append(e)
 
-    # screenshots -> docs/screenshots (only PNGs of this run stay there)
+    # screenshots -> docs/screenshots (only PNGs of this run stay there), from a passing run
+    # only: a failed or hung one would replace the README's pictures with part of a set
     shots = [Path(p["host_path"] if "host_path" in p else p["path"]) for p in
              result.get("screenshots", [])]
-    if shots:
+    if shots and not failures:
         args.shots.mkdir(parents=True, exist_ok=True)
         for old in args.shots.glob("*.png"):
             old.unlink()
@@ -161,7 +162,11 @@ def main():
         print("\n=== FAILED")
         for f in failures:
             print("- " + f.replace("\n", "\n    "))
-        return 1
+        # a hang alone (killed at the timeout, no step failed, no traceback): status 3, which
+        # .ci/run answers with one more run (the log of this one is kept)
+        hung = (rc == 124 and not tbs
+                and not any(s["status"] == "failed" for s in result["steps"]))
+        return 3 if hung else 1
     print("=== PASSED (every step that exists in the add-on passed; skipped ones listed above)")
     return 0
 
