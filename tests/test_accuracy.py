@@ -169,7 +169,7 @@ def test_the_table_text_has_a_line_per_row(report):
 
 def test_the_preintegration_study_runs_and_gives_a_verdict_per_dataset():
     """tools/preintegration_study.py backs the README's pre-integration table: keep it
-    running (its quick version, about 10 s)."""
+    running (its quick version, about 4 s)."""
     import os
     import subprocess
     import sys
