@@ -73,4 +73,8 @@ def summary(record):
     text = f"{n} sample{'s' if n != 1 else ''} from t = {record.t_in:.3f} to {record.t_out:.3f}"
     if record.termination_index is not None:
         text += f"; T at sample {record.termination_index + 1}"
+    if record.method == "first" and record.hit_t is not None:
+        how = record.settings.hit_refinement
+        text += f"; hit at t = {record.hit_t:.3f}" + (
+            f" ({how} between two samples)" if how != "none" else " (the sample)")
     return text

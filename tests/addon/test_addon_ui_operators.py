@@ -636,6 +636,19 @@ def test_ray_calc_cells_are_3_decimals(ext, scene):
     assert [s for s, _ in rc_.legend()] == ["d", "c & o", "C", "O", "T", "X", "Y", "f"]
 
 
+@pytest.mark.parametrize("refinement, words", [("none", "(the sample)"),
+                                               ("linear", "(linear between two samples)"),
+                                               ("bisect", "(bisect between two samples)")])
+def test_ray_calc_summary_says_where_first_hit(ext, scene, refinement, words):
+    p = scene.raycast
+    p.method, p.density_matching_value, p.hit_refinement = "first", 0.3, refinement
+    rec = next(r for r in ext.live.frame(scene).records if r.hit_t is not None)
+    text = mod(ext, "ray_calc").summary(rec)
+    assert text.endswith(f"; hit at t = {rec.hit_t:.3f} {words}")
+    if refinement == "none":     # the hit is the first sample at or past Y
+        assert rec.hit_t == pytest.approx(rec.t[rec.termination_index])
+
+
 # -- animation ------------------------------------------------------------------------------
 def test_play_and_stop(ext, scene):
     p = scene.raycast
