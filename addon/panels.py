@@ -178,7 +178,12 @@ class RAYCAST_PT_ray_casting(_Panel, bpy.types.Panel):
         box = layout.box()
         box.label(text="Accuracy:")
         if p.method == "accumulate":
-            box.prop(p, "preintegrated")
+            row = box.row()
+            row.active = p.opacity_correction      # its table integrates the corrected medium
+            row.prop(p, "preintegrated")
+            if p.preintegrated and not p.opacity_correction:
+                _labels(box, "Pre-integration needs Opacity Correction on.", context,
+                        icon="ERROR")
         elif p.method == "maximum":
             box.prop(p, "exact_maximum")
         elif p.method == "first":

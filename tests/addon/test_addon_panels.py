@@ -194,6 +194,19 @@ def test_ray_calculation_draws_table_pages_and_termination(ext, scene):
     assert f"T at sample {rec.termination_index + 1}" in main.texts()
 
 
+def test_pre_integration_without_opacity_correction_is_greyed_and_explained(ext, scene):
+    p = scene.raycast
+    panel = _mod(ext, "panels").RAYCAST_PT_ray_casting
+    p.preintegrated = True
+    assert ui.draw(panel).layout_flag("preintegrated") is True
+    p.opacity_correction = False
+    rec = ui.draw(panel)
+    assert rec.layout_flag("preintegrated") is False
+    assert "Pre-integration needs Opacity Correction on." in rec.texts()
+    # the cast refuses it with the core's message and keeps the geometry as it was
+    assert "preintegrated needs opacity_correction=True" in p.last_error
+
+
 @pytest.mark.parametrize("method, option, value, note", [
     ("accumulate", "preintegrated", True, "pre-integrated: row n is segment n"),
     ("maximum", "exact_maximum", True, "exact maximum: max over the chord"),
