@@ -589,10 +589,10 @@ class RAYCAST_OT_render_image(_JobModal, bpy.types.Operator):
         props = scene.raycast
         try:
             inputs = prepare_render(scene, props.render_width, props.render_height)
+            self._engine = rc.engine_used(inputs[0], inputs[3])
         except _ERRORS as exc:
             self.report({"ERROR"}, str(exc))
             return {"CANCELLED"}
-        self._engine = rc.engine_used(inputs[0], inputs[3])
         if _can_run_modal(context):
             return self.start_job(context, loader.Job(_render_job, *inputs))
         wm = context.window_manager
