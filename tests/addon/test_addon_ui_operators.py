@@ -512,6 +512,14 @@ def test_render_image_takes_the_compiled_engine_where_blender_has_numba(ext, sce
     assert np.allclose(image_pixels(img), want, atol=0.5 / 255 + 1e-6)
 
 
+def test_render_image_with_a_bad_engine_setting_is_refused(ext, scene, monkeypatch):
+    monkeypatch.setenv("RAYCAST_ENGINE", "fastest")
+    p = scene.raycast
+    n = p.render_count
+    assert bpy.ops.raycast.render_image() == {"CANCELLED"}
+    assert p.render_count == n and p.last_render == ""
+
+
 def test_render_summary_gives_size_time_and_engine(ext):
     ops = mod(ext, "ui_operators")
     assert ops.render_summary(400, 300, 1.234, "numpy") == "Rendered 400 x 300 in 1.23 s (NumPy)"
