@@ -516,7 +516,10 @@ def test_render_image_with_a_bad_engine_setting_is_refused(ext, scene, monkeypat
     monkeypatch.setenv("RAYCAST_ENGINE", "fastest")
     p = scene.raycast
     n = p.render_count
-    assert bpy.ops.raycast.render_image() == {"CANCELLED"}
+    # (headless, bpy.ops raises an operator's ERROR report)
+    with pytest.raises(RuntimeError, match="engine must be one of auto, numpy, numba; "
+                                           "got 'fastest'"):
+        bpy.ops.raycast.render_image()
     assert p.render_count == n and p.last_render == ""
 
 
