@@ -518,8 +518,9 @@ def test_render_image_with_a_bad_engine_setting_is_refused(ext, scene, monkeypat
     n = p.render_count
     # (headless, bpy.ops raises an operator's ERROR report)
     with pytest.raises(RuntimeError, match="engine must be one of auto, numpy, numba; "
-                                           "got 'fastest'"):
+                                           "got 'fastest'") as err:
         bpy.ops.raycast.render_image()
+    assert "Traceback" not in str(err.value)      # reported, not an error in the operator
     assert p.render_count == n and p.last_render == ""
 
 
