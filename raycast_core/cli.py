@@ -172,17 +172,21 @@ def write_png(path, image, alpha=False):
 
 # -- commands -------------------------------------------------------------------------------
 def cmd_render(args):
-    from .render import render
+    from .render import engine_used, render
     vol = _volume(args)
     tf = _transfer_function(args, vol)
     settings = _settings(args)
     cam = _camera(args)
+    try:
+        engine = engine_used(vol, settings)    # (RAYCAST_ENGINE may name a bad one)
+    except (ValueError, RuntimeError) as exc:
+        raise CLIError(str(exc)) from None
     t0 = time.perf_counter()
     img = render(vol, tf, cam, settings)
     dt = time.perf_counter() - t0
     write_png(args.out, img, alpha=args.alpha)
     print(f"wrote {args.out} ({cam.width}x{cam.height}, {settings.method}, "
-          f"sample distance {settings.sample_distance:g}, {dt:.2f} s)")
+          f"sample distance {settings.sample_distance:g}, {dt:.2f} s, {engine} engine)")
     return 0
 
 

@@ -5,6 +5,7 @@ that anything written outside the given output path shows up.
 """
 
 import os
+import re
 import subprocess
 import sys
 from pathlib import Path
@@ -94,6 +95,28 @@ def test_render_writes_only_the_given_png(sandbox, method):
     size, pixels = read_png(target)
     assert size == (8, 8)
     assert_nothing_else_written(sandbox)
+
+
+def test_render_says_what_it_wrote_and_with_which_engine(sandbox):
+    _, _, out = sandbox
+    r = run_cli(sandbox, "render", "--dataset", "shells", "--size", "8", "--out",
+                out / "a.png")
+    assert r.returncode == 0, r.stderr
+    engine = rc.engine_used(rc.datasets.load("shells"))
+    assert re.fullmatch(rf"wrote .*a\.png \(8x8, accumulate, sample distance 0\.1, "
+                        rf"\d+\.\d\d s, {engine} engine\)\n", r.stdout), r.stdout
+
+
+def test_render_refuses_a_bad_engine_in_the_environment(sandbox):
+    _, _, out = sandbox
+    cwd, home, _ = sandbox
+    env = dict(os.environ, RAYCAST_ENGINE="fastest", HOME=str(home),
+               PYTHONPATH=str(REPO) + os.pathsep + os.environ.get("PYTHONPATH", ""))
+    r = subprocess.run([sys.executable, "-m", "raycast_core", "render", "--size", "8",
+                        "--out", str(out / "a.png")], cwd=cwd, env=env, capture_output=True,
+                       text=True, timeout=60)
+    assert r.returncode == 2 and "engine must be one of auto, numpy, numba" in r.stderr
+    assert "Traceback" not in r.stderr and not (out / "a.png").exists()
 
 
 def test_render_size_is_width_then_height(sandbox):
