@@ -178,11 +178,11 @@ def cmd_render(args):
     settings = _settings(args)
     cam = _camera(args)
     try:
-        engine = engine_used(vol, settings)    # (RAYCAST_ENGINE may name a bad one)
+        engine = engine_used(vol, settings, args.engine)   # (RAYCAST_ENGINE may name a bad one)
     except (ValueError, RuntimeError) as exc:
         raise CLIError(str(exc)) from None
     t0 = time.perf_counter()
-    img = render(vol, tf, cam, settings)
+    img = render(vol, tf, cam, settings, engine=engine)
     dt = time.perf_counter() - t0
     write_png(args.out, img, alpha=args.alpha)
     print(f"wrote {args.out} ({cam.width}x{cam.height}, {settings.method}, "
@@ -333,6 +333,9 @@ def build_parser():
     _add_render_args(r)
     r.add_argument("--out", required=True, help="output .png path")
     r.add_argument("--alpha", action="store_true", help="keep the composited opacity as alpha")
+    r.add_argument("--engine", choices=("auto", "numpy", "numba"), default=None,
+                   help="auto (default, or $RAYCAST_ENGINE): the compiled kernels where Numba "
+                        "is installed, else NumPy; the image is the same")
     r.set_defaults(func=cmd_render)
 
     y = sub.add_parser("ray", help="print one pixel's ray calculation table",

@@ -107,6 +107,19 @@ def test_render_says_what_it_wrote_and_with_which_engine(sandbox):
                         rf"\d+\.\d\d s, {engine} engine\)\n", r.stdout), r.stdout
 
 
+def test_render_takes_the_engine_asked_for(sandbox):
+    _, _, out = sandbox
+    r = run_cli(sandbox, "render", "--size", "8", "--engine", "numpy", "--out", out / "a.png")
+    assert r.returncode == 0 and r.stdout.rstrip().endswith("numpy engine)"), r.stdout
+    r = run_cli(sandbox, "render", "--size", "8", "--engine", "numba", "--out", out / "b.png")
+    from raycast_core import _numba
+    if _numba.available():
+        assert r.returncode == 0 and r.stdout.rstrip().endswith("numba engine)"), r.stdout
+    else:
+        assert r.returncode == 2 and "engine='numba' needs Numba" in r.stderr
+        assert not (out / "b.png").exists()
+
+
 def test_render_refuses_a_bad_engine_in_the_environment(sandbox):
     _, _, out = sandbox
     cwd, home, _ = sandbox
