@@ -18,7 +18,7 @@ __all__ = ["TransferFunctionRow", "SavedTableRow", "SavedTable", "RayCastingSett
            "DATASETS", "DTYPES", "TUTORIAL_STEPS", "RayCasterPreferences", "local_volumes"]
 
 #: Steps of the tutorial (``tutorial_step`` runs from 0 to TUTORIAL_STEPS - 1).
-TUTORIAL_STEPS = 16
+TUTORIAL_STEPS = 17
 
 
 def _stable_id(identifier):

@@ -1,4 +1,5 @@
-"""The tutorial: the thesis's 16 steps, written for this add-on, with Back and Next.
+"""The tutorial: the thesis's 16 steps, written for this add-on, and one on the accuracy
+options the thesis did not have, with Back and Next.
 
 Each :class:`Step` has a title, its text, and optionally a task with a completion
 rule: a plain function ``rule(scene, base) -> bool`` of the scene's state and of
@@ -51,6 +52,8 @@ def snapshot(scene):
         "animate": bool(p.animate),
         "show_opacity": bool(p.show_opacity),
         "early_ray_termination": bool(p.early_ray_termination),
+        "accuracy": [bool(p.preintegrated), bool(p.exact_maximum), p.hit_refinement,
+                     bool(p.jitter)],
     }
 
 
@@ -117,6 +120,10 @@ def _colour_changed(scene, base):
         return False
     now = [r[1] for r in snapshot(scene)["rows"]]
     return now != [r[1] for r in base["rows"]]
+
+
+def _accuracy_option_changed(scene, base):
+    return base is not None and snapshot(scene)["accuracy"] != base.get("accuracy")
 
 
 def _ray_selected(scene, base):
@@ -249,6 +256,16 @@ STEPS = (
          "A Ray Termination row marks where T became true; after it C and O no longer "
          "change. Long rays are split into pages; the table can be copied or saved as CSV.",
          "Select a pixel whose ray hits the voxel grid.", _ray_selected),
+    Step("Accuracy Options",
+         "Sampling at points has errors the thesis did not treat; the Accuracy box (Ray "
+         "Casting panel) holds one remedy per method. Pre-Integrated (accumulate) takes "
+         "each segment between two samples from a table integrated over its front and back "
+         "density, so a narrow peak of the table is not stepped over. Exact Maximum finds "
+         "the largest density anywhere along the ray, not only at the samples. Hit "
+         "Refinement (first) places the hit between the two samples around the crossing. "
+         "Jitter shifts each ray's samples by its own random offset: noise instead of "
+         "wood-grain rings. The Formulas panel says what each changes.",
+         "Turn an accuracy option on or off (Ray Casting panel).", _accuracy_option_changed),
     Step("Free Play",
          "That is all: now experiment. Try the real scans under Local Volumes or your own "
          "files, turn on Show Volume to see the grid as a Blender volume, animate the rays "
