@@ -369,11 +369,9 @@ def plot_rows(rows, path):
                     ax.annotate(f"{r['sample_distance']:g}", (xi, yi), fontsize=7,
                                 color=line.get_color(), xytext=(3, 3),
                                 textcoords="offset points")
-            goal = [r for r in sub if r["method"] == "accumulate"
-                    and r["option"] == "opacity_correction" and r["sample_distance"] == 0.005]
-            if goal:
+            for g in preintegration_goal(sub):
                 # pre-integration's goal: this error at >= 4x the distance
-                ax.axhline(max(goal[0]["rmse"], floor), color="grey", ls="--", lw=0.8,
+                ax.axhline(max(g["plain_rmse"], floor), color="grey", ls="--", lw=0.8,
                            label="accumulate's RMSE at 0.005")
             what = "its table" if table == "recommended" else "narrow-peak table"
             ax.set_title(f"{name}, {what} ({sub[0]['volume']}, {sub[0]['image']})", fontsize=9)
