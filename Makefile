@@ -42,8 +42,28 @@ test-fast: $(FAST_STAMP)
 bench: $(STAMP)
 	$(PY) -m raycast_core bench
 
+# The add-on tests again in the bpy modules of the oldest and newest other LTS Blenders the
+# manifest allows (requirements.lock with only bpy changed): make test-blender-versions
+BLENDER_VERSIONS := 4.2.23 4.5.17
+.PHONY: test-blender-versions $(addprefix test-bpy-,$(BLENDER_VERSIONS))
+
+test-blender-versions: $(addprefix test-bpy-,$(BLENDER_VERSIONS))
+
+$(addprefix test-bpy-,$(BLENDER_VERSIONS)): test-bpy-%: .venv-bpy%/.installed
+	.venv-bpy$*/bin/python -m pytest -q tests/addon
+
+.PRECIOUS: .venv-bpy%/.installed
+.venv-bpy%/.installed: requirements.lock pyproject.toml
+	@command -v $(PYTHON) >/dev/null 2>&1 || { echo "error: $(PYTHON) not found (this project needs Python 3.11; set PYTHON=...)"; exit 1; }
+	$(PYTHON) -m venv .venv-bpy$*
+	.venv-bpy$*/bin/python -m pip install -q --upgrade pip
+	sed 's/^bpy==.*/bpy==$*/' requirements.lock > .venv-bpy$*/requirements.txt
+	.venv-bpy$*/bin/python -m pip install -q -r .venv-bpy$*/requirements.txt
+	.venv-bpy$*/bin/python -m pip install -q --no-deps -e .
+	@touch $@
+
 clean:
-	rm -rf $(VENV) $(FAST_VENV) out dist .pytest_cache
+	rm -rf $(VENV) $(FAST_VENV) $(addprefix .venv-bpy,$(BLENDER_VERSIONS)) out dist .pytest_cache
 
 # The extension zip (dist/virtual_ray_caster-<version>.zip), validated by Blender's validator.
 # The real-GUI test (as root): Blender 4.3 + Xvfb in a Debian 13 chroot, see tools/ui/README.md.

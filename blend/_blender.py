@@ -5,6 +5,7 @@ The scripts run both as ``python blend/X.py ...`` (with the ``bpy`` module) and 
 come before ``--``.
 """
 
+import os
 import sys
 import tempfile
 from pathlib import Path
@@ -63,3 +64,20 @@ def enable_addon():
 
     addon_utils.enable(PACKAGE, default_set=True, handle_error=fail)
     return PACKAGE
+
+
+def finish(code):
+    """End the script with exit status ``code`` (0: return normally).
+
+    The ``bpy`` module of Blender 4.2 and 4.3 (not Blender itself) crashes while Python shuts
+    down once an add-on has registered a property with an update callback: status 139 after
+    the work is done. There the process ends here, its output flushed.
+    """
+    bpy = sys.modules.get("bpy")
+    if (bpy is not None and not bpy.app.binary_path and bpy.app.version < (4, 4)
+            and any(n.endswith(".virtual_ray_caster") for n in bpy.context.preferences.addons.keys())):
+        sys.stdout.flush()
+        sys.stderr.flush()
+        os._exit(code)
+    if code:
+        sys.exit(code)

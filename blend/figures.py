@@ -244,6 +244,4 @@ def main(argv=None):
 
 
 if __name__ == "__main__":
-    code = main()
-    if code:
-        sys.exit(code)
+    _blender.finish(main())

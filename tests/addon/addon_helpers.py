@@ -20,11 +20,31 @@ def attr(data, name):
     return out.reshape(-1, width) if width > 1 else out
 
 
+class _EvaluatedMesh:
+    """``.mesh``: the mesh an object evaluates to, for Blender before 4.5 (no GeometrySet
+    API): a mesh object's evaluated data, or for a Curves object the mesh its geometry nodes
+    make, which the depsgraph lists as an instance of it. None when there is none."""
+
+    def __init__(self, ob, dg):
+        ob_eval = ob.evaluated_get(dg)
+        self.mesh = None
+        if ob_eval.type == "MESH":
+            self.mesh = ob_eval.data
+            return
+        for inst in dg.object_instances:
+            if inst.is_instance and inst.object.type == "MESH" and inst.object.original == ob:
+                self.mesh = inst.object.data
+                break
+
+
 def evaluated(ob):
     """The evaluated geometry set of an object (keep it alive while using its ``.mesh``)."""
     import bpy
     dg = bpy.context.evaluated_depsgraph_get()
-    return ob.evaluated_get(dg).evaluated_geometry()
+    ob_eval = ob.evaluated_get(dg)
+    if not hasattr(ob_eval, "evaluated_geometry"):  # Blender 4.2 to 4.4
+        return _EvaluatedMesh(ob, dg)
+    return ob_eval.evaluated_geometry()
 
 
 def datablock_counts():

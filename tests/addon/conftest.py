@@ -7,6 +7,7 @@ Each test starts from an empty factory scene.
 """
 
 import importlib
+import os
 import sys
 from pathlib import Path
 
@@ -62,6 +63,25 @@ def enable_extension(directory):
 
 def disable_extension():
     addon_utils.disable(PACKAGE, default_set=True)
+
+
+_exit_status = None
+
+
+def pytest_sessionfinish(session, exitstatus):
+    global _exit_status
+    _exit_status = int(exitstatus)
+
+
+@pytest.hookimpl(trylast=True)
+def pytest_unconfigure(config):
+    # The bpy modules of Blender 4.2, 4.3 and 4.5 (seen; not Blender itself, nor bpy 4.4 or
+    # 5.0) crash or hang while Python shuts down once an add-on has registered a property
+    # with an update callback; end here, after the summary, with pytest's exit status.
+    if bpy is not None and bpy.app.version < (5, 0) and _exit_status is not None:
+        sys.stdout.flush()
+        sys.stderr.flush()
+        os._exit(_exit_status)
 
 
 @pytest.fixture(scope="session")

@@ -12,6 +12,13 @@ except Exception as exc:  # not installed, or its libraries fail to load
                 f"{exc}", allow_module_level=True)
 from addon_helpers import attr, datablock_counts, obj, to_linear  # noqa: E402
 
+from raycast_core import _openvdb  # noqa: E402
+
+# bpy 5.0.1 bundles OpenVDB; the bpy 4.2 module has none (Blender 4.2 itself ships pyopenvdb)
+needs_openvdb = pytest.mark.skipif(
+    not _openvdb.available(), reason="the Volume object needs OpenVDB's Python bindings, "
+    "which this bpy module does not bundle (bpy 5.0.1 does)")
+
 CHANGED = {
     "dataset": "shells", "method": "first", "sample_distance": 0.137,
     "density_matching_value": 0.42, "opacity_cutoff": 0.8, "show_opacity": True,
@@ -60,6 +67,7 @@ def test_saved_blend_reloads_with_all_settings(ext, scene, tmp_path):
     assert ext.live.frame(scene).settings.sample_distance == pytest.approx(0.2)
 
 
+@needs_openvdb
 def test_volume_object_follows_grid_and_table(ext, scene):
     p = scene.raycast
     p.dataset = "shells"
@@ -101,6 +109,23 @@ def test_volume_object_follows_grid_and_table(ext, scene):
     assert datablock_counts() == made
 
 
+def test_volume_object_without_openvdb_reports_what_to_install_and_keeps_the_scene(
+        ext, scene, monkeypatch):
+    def no_bindings():
+        raise ImportError(ext.rc._openvdb._HELP)
+
+    monkeypatch.setattr(ext.rc.io, "import_openvdb", no_bindings)
+    before = datablock_counts()
+    names = sorted(ob.name for ob in scene.objects)
+    scene.raycast.show_volume = True
+    assert scene.raycast.last_error.startswith("the Volume object could not be made: ")
+    assert "pip install bpy==5.0.1" in scene.raycast.last_error
+    assert datablock_counts() == before
+    assert sorted(ob.name for ob in scene.objects) == names
+    assert len(ext.live.frame(scene).records) > 0  # the rays are still cast and drawn
+
+
+@needs_openvdb
 def test_volume_ramp_resamples_long_tables(ext, scene):
     p = scene.raycast
     p.transfer_function.clear()
@@ -113,6 +138,7 @@ def test_volume_ramp_resamples_long_tables(ext, scene):
     assert ramp.elements[0].position == 0.0 and ramp.elements[-1].position == 1.0
 
 
+@needs_openvdb
 def test_volume_file_is_written_again_after_reopening(ext, scene, tmp_path):
     scene.raycast.show_volume = True
     vdb = bpy.path.abspath(obj(scene, "volume").data.filepath)

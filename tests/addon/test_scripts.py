@@ -24,9 +24,12 @@ def run_script(name, *args, cwd, timeout=240):
 
 def saved_settings(path, cwd):
     """scene.raycast of a saved .blend, read in a fresh bpy without the add-on: its stored
-    properties (Blender 5 keeps those of registered classes apart from custom ones)."""
+    properties (Blender 5 keeps those of registered classes apart from custom ones; before 5
+    they are the scene's custom properties)."""
     code = ("import bpy, json, sys; bpy.ops.wm.open_mainfile(filepath=sys.argv[1]); "
-            "s = bpy.context.scene; p = s.bl_system_properties_get()['raycast']; "
+            "s = bpy.context.scene; "
+            "p = (s.bl_system_properties_get() if hasattr(s, 'bl_system_properties_get') "
+            "else s)['raycast']; "
             "print(json.dumps({k: p[k] for k in ('sample_distance', 'method') if k in p}))")
     r = subprocess.run([sys.executable, "-c", code, str(path)], cwd=cwd, capture_output=True,
                        text=True, timeout=120)
