@@ -105,7 +105,8 @@ def file_arguments(p):
     return kw
 
 
-def _file_path(p):
+def file_path(p):
+    """The settings' volume file as an absolute path (Blender's // made absolute)."""
     import bpy
     return os.path.abspath(bpy.path.abspath(p.filepath))
 
@@ -129,7 +130,7 @@ def load_volume(p):
     if p.dataset == "FILE":
         if not p.filepath:
             raise ValueError("no volume file chosen: set a file path or pick a built-in dataset")
-        path = _file_path(p)
+        path = file_path(p)
         kw = file_arguments(p)
         key = _file_key(path, kw)
         loader = lambda: rc.load_volume(path, **kw)  # noqa: E731
@@ -145,7 +146,7 @@ def load_volume(p):
 
 def remember_volume(p, vol):
     """Cache ``vol`` as the volume of the settings' file (loaded elsewhere, e.g. in a thread)."""
-    _remember(_file_key(_file_path(p), file_arguments(p)), vol)
+    _remember(_file_key(file_path(p), file_arguments(p)), vol)
 
 
 def cached_volume(p):
@@ -154,7 +155,7 @@ def cached_volume(p):
         if p.dataset == "FILE":
             if not p.filepath:
                 return None
-            return _VOLUMES.get(_file_key(_file_path(p), file_arguments(p)))
+            return _VOLUMES.get(_file_key(file_path(p), file_arguments(p)))
         return _VOLUMES.get(("dataset", p.dataset))
     except (OSError, ValueError):
         return None

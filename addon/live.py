@@ -17,6 +17,7 @@ from bpy.app.handlers import persistent
 
 from . import compute
 from . import histogram_image
+from . import loader
 from . import preview_image
 from . import ramp_sync
 from . import raycast_core as rc
@@ -312,6 +313,8 @@ def dataset_changed(scene):
         props.last_error = "choose a volume file (File Path) to cast through it"
         return
     state = _state(scene)
+    if _load_in_background(scene, state):
+        return
     try:
         vol = compute.load_volume(props)
     except (ValueError, OSError, ImportError) as exc:
@@ -332,6 +335,52 @@ def dataset_changed(scene):
         update_scene(scene)
     elif props.last_error:
         props.last_error = ""
+
+
+def _load_in_background(scene, state):
+    """A big file typed into File Path (or chosen with Voxel Grid > From File), in the GUI:
+    hand it to the Open operator, which loads it behind a progress bar (Esc cancels) instead
+    of freezing the window. Until it has loaded, the settings go back to the grid on screen,
+    so a cancelled or failed load leaves them as they were. Returns True when handed over."""
+    props = scene.raycast
+    if not _gui() or props.dataset != "FILE":
+        return False
+    path = compute.file_path(props)
+    if not loader.is_big(path) or compute.cached_volume(props) is not None:
+        return False
+    window = getattr(bpy.context, "window", None)
+    # rc.load_volume's raw-file keywords are the Open operator's properties too
+    kw = {k: v if k == "dtype" else tuple(v) for k, v in compute.file_arguments(props).items()}
+    kw["filepath"] = path
+    if state.good_source is not None:
+        with suspended():
+            props.dataset, props.filepath = state.good_source
+    _later(lambda: _open_later(window, kw))
+    return True
+
+
+def _gui():
+    return not bpy.app.background
+
+
+def _later(fn):
+    """Run ``fn`` from Blender's event loop, not inside a property update (and again after
+    the seconds it returns, if any)."""
+    bpy.app.timers.register(fn, first_interval=0.0)
+
+
+def _open_later(window, kw):
+    if "load" in loader.jobs:
+        return 0.2  # another file is loading: this one after it (the timer runs again)
+    # timers run without a window in the context; the operator's progress bar needs one
+    wm = bpy.context.window_manager
+    windows = list(wm.windows) if wm is not None else []
+    if window is None or all(w.as_pointer() != window.as_pointer() for w in windows):
+        window = windows[0] if windows else None
+    override = {"window": window} if window is not None else {}
+    with bpy.context.temp_override(**override):
+        bpy.ops.raycast.open_volume("INVOKE_DEFAULT", **kw)
+    return None  # once
 
 
 def use_volume_file(scene, path, dims=None, dtype=None, spacing=None, volume=None):

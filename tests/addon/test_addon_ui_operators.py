@@ -389,6 +389,71 @@ def test_big_file_loads_synchronously_headless(ext, scene, tmp_path):
     assert not p.loading and p.load_progress == 0.0 and not mod(ext, "loader").jobs
 
 
+
+def _gui_timers(ext, monkeypatch):
+    """Pretend to be the GUI: the live module's timers are collected, to be run by hand."""
+    queued = []
+    monkeypatch.setattr(ext.live, "_gui", lambda: True)
+    monkeypatch.setattr(ext.live, "_later", queued.append)
+    return queued
+
+
+def test_typed_big_file_path_loads_through_the_open_operator(ext, scene, tmp_path, monkeypatch):
+    p = scene.raycast
+    before = (p.dataset, p.filepath)
+    path, side = _big_raw(tmp_path)
+    queued = _gui_timers(ext, monkeypatch)
+    p.dataset = "FILE"
+    p.filepath = str(path)
+    # nothing read yet: the scene still shows the old grid, and says so
+    assert (p.dataset, p.filepath) == before
+    assert ext.live.frame(scene).volume.shape != (side,) * 3
+    assert len(queued) == 1
+    # while another file loads, the timer waits for it
+    jobs = mod(ext, "loader").jobs
+    jobs["load"] = object()
+    try:
+        assert queued[0]() == 0.2 and (p.dataset, p.filepath) == before
+    finally:
+        del jobs["load"]
+    # then it runs the Open operator (headless it loads at once; in the GUI, with the bar)
+    assert queued.pop()() is None
+    assert (p.dataset, p.filepath) == ("FILE", str(path))
+    assert ext.live.frame(scene).volume.shape == (side,) * 3
+    assert not p.last_error and not mod(ext, "loader").jobs
+
+
+def test_typed_small_or_loaded_file_path_loads_at_once(ext, scene, tmp_path, monkeypatch):
+    p = scene.raycast
+    small = tmp_path / "small_8x8x8_uint8.raw"
+    (np.arange(512) % 256).astype(np.uint8).tofile(small)
+    queued = _gui_timers(ext, monkeypatch)
+    p.dataset = "FILE"
+    p.filepath = str(small)
+    assert queued == [] and ext.live.frame(scene).volume.shape == (8, 8, 8)
+    # a big file already in the volume cache needs no bar either
+    path, side = _big_raw(tmp_path)
+    monkeypatch.setattr(ext.live, "_gui", lambda: False)
+    p.filepath = str(path)
+    monkeypatch.setattr(ext.live, "_gui", lambda: True)
+    p.filepath = str(small)
+    p.filepath = str(path)
+    assert queued == [] and ext.live.frame(scene).volume.shape == (side,) * 3
+
+
+def test_typed_big_file_that_fails_to_load_leaves_the_scene_as_it_was(ext, scene, tmp_path,
+                                                                    monkeypatch):
+    p = scene.raycast
+    before = (p.dataset, p.filepath, ext.live.frame(scene).volume.shape)
+    bad = tmp_path / "bad_512x512x512_uint8.raw"   # 12 MB, not the 128 MB its name says
+    bad.write_bytes(b"\x01" * (12 * 2 ** 20))
+    queued = _gui_timers(ext, monkeypatch)
+    p.dataset = "FILE"
+    p.filepath = str(bad)
+    with pytest.raises(RuntimeError, match="bad_512x512x512_uint8.raw"):
+        queued.pop()()   # the operator reports the core's error (an exception when headless)
+    assert (p.dataset, p.filepath, ext.live.frame(scene).volume.shape) == before
+
 # -- render preview and picking -------------------------------------------------------------
 def test_render_preview_image_is_the_pixel_screen(ext, scene):
     pv = mod(ext, "preview_image")

@@ -16,7 +16,9 @@ import faulthandler
 import json
 import math
 import os
+import shutil
 import sys
+import tempfile
 import time
 import traceback
 
@@ -51,6 +53,8 @@ STEPS = [
     dict(id="load_big_file", what="open a 12 MB raw file: progress bar, then the new grid",
          needs=[("any_operator", ["raycast.open_volume", "raycast.load_volume",
                                   "raycast.open_file", "raycast.load_file"]), ("big_file",)]),
+    dict(id="type_big_file_path", what="type another 12 MB file's path into File Path: it "
+         "loads with the progress bar too", needs=[("big_file",)]),
     dict(id="panels", what="a screenshot of each panel of the tab", needs=[("category",)]),
     dict(id="click_pixel", what="click a pixel of the render preview in an Image Editor "
          "(xdotool): its ray becomes the selected one",
@@ -626,6 +630,47 @@ def step_load_big_file(spec):
                                                                            props.last_error))
     log("loaded %s in %.1f s (progress shown: %s)" % (path, time.time() - t, shot))
     screenshot("viewport_big_file", "the 256 x 256 x 192 volume loaded from a raw file")
+
+
+def step_type_big_file_path(spec):
+    """As a user typing a path into the File Path field: the property is set, its update
+    hands a big file to the Open operator's background load (the settings keep the grid on
+    screen until it is loaded)."""
+    props = scene().raycast
+    src = OPTS["big_file"]
+    path = os.path.join(tempfile.gettempdir(), "typed_" + os.path.basename(src))
+    shutil.copyfile(src, path)     # a file the add-on has not loaded (and cached) yet
+    props.dataset = "FILE"
+    # a 12 MB file from the page cache loads within the operator's first 0.1 s timer step,
+    # often before this step looks again: watch the add-on's loader start its job instead
+    # (the load_big_file step has the progress bar's screenshot)
+    loader = sys.modules.get(OPTS["module"] + ".loader")
+    if loader is None:
+        raise Skip("the add-on has no loader module")
+    started = []
+    start = loader.Job.start
+
+    def watched(job):
+        started.append(job)
+        return start(job)
+    loader.Job.start = watched
+    try:
+        props.filepath = path
+        log("File Path set to %s; the settings show %r meanwhile"
+            % (path, (props.dataset, props.filepath)))
+        t = time.time()
+        while not started or loader.jobs or loading_props(props):
+            if time.time() - t > 60:
+                raise RuntimeError("no load finished 60 s after typing the path (jobs started: "
+                                   "%d)" % len(started))
+            yield 0.05
+    finally:
+        loader.Job.start = start
+    yield 0.5
+    if props.last_error or os.path.abspath(bpy.path.abspath(props.filepath)) != path:
+        raise RuntimeError("after loading: filepath %r, last_error %r" % (props.filepath,
+                                                                           props.last_error))
+    log("typed path loaded in the background in %.1f s" % (time.time() - t))
 
 
 def _set_registered(classes, on):
