@@ -42,7 +42,7 @@ test-fast: $(FAST_STAMP)
 bench: $(STAMP)
 	$(PY) -m raycast_core bench
 
-# The add-on tests again in the bpy modules of the oldest and newest other LTS Blenders the
+# The add-on tests (and the extension zip's install round trip) again in the bpy modules of the oldest and newest other LTS Blenders the
 # manifest allows (requirements.lock with only bpy changed): make test-blender-versions
 BLENDER_VERSIONS := 4.2.23 4.5.17
 .PHONY: test-blender-versions $(addprefix test-bpy-,$(BLENDER_VERSIONS))
@@ -50,7 +50,7 @@ BLENDER_VERSIONS := 4.2.23 4.5.17
 test-blender-versions: $(addprefix test-bpy-,$(BLENDER_VERSIONS))
 
 $(addprefix test-bpy-,$(BLENDER_VERSIONS)): test-bpy-%: .venv-bpy%/.installed
-	.venv-bpy$*/bin/python -m pytest -q tests/addon
+	.venv-bpy$*/bin/python -m pytest -q tests/addon tests/test_extension_zip.py
 
 .PRECIOUS: .venv-bpy%/.installed
 .venv-bpy%/.installed: requirements.lock pyproject.toml

@@ -90,6 +90,9 @@ out = {"steps": []}
 def done(**kw):
     out.update(kw)
     print("RESULT " + json.dumps(out), flush=True)
+    bpy = sys.modules.get("bpy")
+    if bpy is not None and bpy.app.version < (4, 4):
+        os._exit(0)  # these bpy modules crash at shutdown after any add-on with update callbacks
     sys.exit(0)
 try:
     import bpy, addon_utils
