@@ -52,30 +52,70 @@ def _ensure_vdb(volume):
     return path
 
 
+#: Stop placement ends when the ramp is this close to the table everywhere (display RGB; half
+#: an 8-bit step), or when the ramp is full.
+RAMP_TOLERANCE = 0.5 / 255
+_PROBES = 15  # points per stop interval at which the ramp is compared with the table
+
+
+def ramp_stops(tf, max_stops=None):
+    """Stops ``(keys, colors)`` (float64, display RGBA) for a Color Ramp showing ``tf``.
+
+    A Color Ramp interpolates between its stops in scene-linear colour, the core in display
+    (sRGB) values, so a ramp with only the table's rows differs from the table between rows
+    of different colours (black to white: 0.74 instead of 0.5 at the middle). The stops are
+    the table's rows, then, one at a time, the table's colour where the ramp is furthest from
+    it, until it is within :data:`RAMP_TOLERANCE` everywhere or holds ``max_stops``
+    (32, the most a Color Ramp holds). A table of more rows is sampled at evenly spaced
+    densities instead. Steps (equal keys) stay steps.
+    """
+    from .colors import linear_to_srgb, rgba_to_linear
+    max_stops = max_stops or nodes.MAX_RAMP_STOPS
+    if len(tf.keys) > max_stops:
+        keys = np.linspace(0.0, 1.0, max_stops)
+        return keys, tf(keys).astype(np.float64)
+    keys = list(np.asarray(tf.keys, np.float64))
+    colors = list(np.asarray(tf.colors, np.float64))
+    t = (np.arange(1, _PROBES + 1) / (_PROBES + 1))[:, None]
+    while len(keys) < max_stops:
+        k = np.array(keys)
+        c = np.array(colors)
+        width = k[1:] - k[:-1]
+        gaps = np.flatnonzero(width > 1e-6)       # not across a step
+        if not gaps.size:
+            break
+        x = k[gaps][None, :] + t * width[gaps][None, :]            # (probes, gaps)
+        lin = rgba_to_linear(c)
+        ramp = lin[gaps][None] + t[..., None] * (lin[gaps + 1] - lin[gaps])[None]
+        err = np.abs(linear_to_srgb(ramp[..., :3]) - tf(x)[..., :3]).max(axis=-1)
+        p, g = np.unravel_index(np.argmax(err), err.shape)
+        if err[p, g] <= RAMP_TOLERANCE:
+            break
+        i = gaps[g] + 1
+        keys.insert(i, float(x[p, g]))
+        colors.insert(i, tf(np.float32(x[p, g])).astype(np.float64))
+    return np.array(keys), np.array(colors)
+
+
 def update_ramp(material, tf):
     """Make the volume material's Color Ramp show the transfer function (if it changed).
 
-    The stops get the table's colours linearised (:func:`.nodes.set_color_ramp`): the
-    material works in scene-linear colours. Between stops a Color Ramp interpolates the
-    linear colours, the core the display ones: the colours between two rows of very
-    different colour differ slightly (the Volume object is a look at the grid, not the
-    core's image).
+    The stops are :func:`ramp_stops` (the table's rows and more between them), their colours
+    linearised (:func:`.nodes.set_color_ramp`): the material works in scene-linear colours.
     """
     node = material.node_tree.nodes.get("Transfer Function")
     if node is None:
         return
     # a rebuilt ramp recompiles the shader: only when the table really changed
-    # "linear": stops hold linearised colours (ramps of older files held the raw values)
-    key = f"linear {zlib.crc32(repr(tf.rows).encode()):08x}"  # ID properties hold 32-bit ints
-    if material.get("raycast_table") == key and len(node.color_ramp.elements) == min(
-            len(tf), nodes.MAX_RAMP_STOPS):
+    # "fitted": stops from ramp_stops (ramps of older files held the rows, or raw values)
+    key = f"fitted {zlib.crc32(repr(tf.rows).encode()):08x}"  # ID properties hold 32-bit ints
+    if (material.get("raycast_table") == key
+            and len(node.color_ramp.elements) == material.get("raycast_stops")):
         return
-    material["raycast_table"] = key
-    keys, colors = tf.keys, tf.colors
-    if len(keys) > nodes.MAX_RAMP_STOPS:  # resample long tables
-        keys = np.linspace(0.0, 1.0, nodes.MAX_RAMP_STOPS, dtype=np.float32)
-        colors = tf(keys)
+    keys, colors = ramp_stops(tf)
     nodes.set_color_ramp(node.color_ramp, keys, colors)
+    material["raycast_table"] = key
+    material["raycast_stops"] = len(keys)
 
 
 def sync_volume(scene, show, volume, tf):

@@ -67,6 +67,29 @@ def test_saved_blend_reloads_with_all_settings(ext, scene, tmp_path):
     assert ext.live.frame(scene).settings.sample_distance == pytest.approx(0.2)
 
 
+def _to_display(linear):
+    """The exact sRGB encoding of scene-linear RGB, written out here on its own."""
+    v = np.asarray(linear, np.float64)
+    return np.where(v <= 0.0031308, 12.92 * v, 1.055 * v ** (1 / 2.4) - 0.055)
+
+
+def _assert_ramp_shows(ramp, p):
+    rows = sorted((r.density, tuple(r.color)) for r in p.transfer_function)
+    positions = [e.position for e in ramp.elements]
+    for d, c in rows:
+        stop = min(ramp.elements, key=lambda e: abs(e.position - d))
+        assert stop.position == pytest.approx(d, abs=1e-6)
+        assert tuple(stop.color) == pytest.approx(tuple(to_linear(c)), abs=1e-6)
+    assert positions == sorted(positions) and len(positions) <= 32
+    keys = np.array([d for d, _ in rows])
+    cols = np.array([c for _, c in rows])
+    assert np.all(np.diff(keys) > 0)  # (np.interp below: no steps in these tables)
+    for x in np.linspace(0.0, 1.0, 201):
+        shown = _to_display(ramp.evaluate(float(x))[:3])
+        table = [np.interp(x, keys, cols[:, k]) for k in range(3)]  # the core's rule
+        assert np.abs(shown - table).max() <= 2 / 255, x
+
+
 @needs_openvdb
 def test_volume_object_follows_grid_and_table(ext, scene):
     p = scene.raycast
@@ -90,14 +113,15 @@ def test_volume_object_follows_grid_and_table(ext, scene):
     grid.rotation_euler = (0.3, 0.0, 0.7)
     bpy.context.view_layer.update()
     assert np.allclose(np.array(vol_ob.matrix_world), np.array(grid.matrix_world), atol=1e-6)
-    # the material's Color Ramp is the transfer function, its colours linearised
+    # the material's Color Ramp is the transfer function: a stop at each row, its colour
+    # linearised, and between rows (the ramp interpolates linear colours) the table's
+    # display colours to within about 1/255
     ramp = data.materials[0].node_tree.nodes["Transfer Function"].color_ramp
-    rows = sorted((r.density, tuple(r.color)) for r in p.transfer_function)
-    assert [round(e.position, 4) for e in ramp.elements] == [round(d, 4) for d, _ in rows]
-    for e, (_, c) in zip(ramp.elements, rows):
-        assert tuple(e.color) == pytest.approx(tuple(to_linear(c)), abs=1e-6)
+    _assert_ramp_shows(ramp, p)
     p.transfer_function[1].color = (0.5, 0.0, 1.0, 0.5)
-    assert tuple(ramp.elements[1].color) == pytest.approx((0.21404, 0.0, 1.0, 0.5), abs=1e-5)
+    _assert_ramp_shows(ramp, p)
+    stop = next(e for e in ramp.elements if abs(e.position - p.transfer_function[1].density) < 1e-6)
+    assert tuple(stop.color) == pytest.approx((0.21404, 0.0, 1.0, 0.5), abs=1e-5)
     # off hides it; toggling again makes nothing new
     made = datablock_counts()
     assert made["volumes"] == before["volumes"] + 1 and made["objects"] == before["objects"] + 1
@@ -124,6 +148,36 @@ def test_volume_object_without_openvdb_reports_what_to_install_and_keeps_the_sce
     assert sorted(ob.name for ob in scene.objects) == names
     assert len(ext.live.frame(scene).records) > 0  # the rays are still cast and drawn
 
+
+def _ramp_display(keys, colors, x):
+    """What a Color Ramp with these stops shows at ``x``: linear RGB interpolated, encoded."""
+    lin = to_linear(colors)
+    return _to_display(np.stack([np.interp(x, keys, lin[:, k]) for k in range(3)], axis=-1))
+
+
+def test_ramp_stops_follow_the_tables_display_colours(ext):
+    import importlib
+    vo = importlib.import_module(ext.name + ".volume_object")
+    tf = ext.rc.TransferFunction([(0.0, (0, 0, 0, 0)), (1.0, (1, 1, 1, 1))])
+    x = np.linspace(0.0, 1.0, 1001)
+    # the two rows alone: 0.735 at the middle, where the table has 0.5
+    assert _ramp_display(tf.keys, tf.colors, 0.5)[0] == pytest.approx(0.7354, abs=1e-4)
+    keys, colors = vo.ramp_stops(tf)
+    assert keys[0] == 0.0 and keys[-1] == 1.0 and 2 < len(keys) <= 32
+    assert np.all(np.diff(keys) > 0)
+    assert np.allclose(colors[:, 3], keys, atol=1e-6)        # alpha: on the table's line
+    assert np.abs(_ramp_display(keys, colors, x) - x[:, None]).max() <= 2 / 255
+
+
+def test_ramp_stops_keep_a_step_a_step(ext):
+    import importlib
+    vo = importlib.import_module(ext.name + ".volume_object")
+    rows = [(0.0, (0, 0, 0, 0)), (0.5, (1, 0, 0, 0.5)), (0.5, (0, 0, 1, 1)), (1.0, (1, 1, 1, 1))]
+    keys, colors = vo.ramp_stops(ext.rc.TransferFunction(rows))
+    i = int(np.flatnonzero(keys == 0.5)[0])
+    assert keys[i + 1] == 0.5 and np.sum(keys == 0.5) == 2
+    assert tuple(colors[i]) == (1, 0, 0, 0.5) and tuple(colors[i + 1]) == (0, 0, 1, 1)
+    assert len(keys) <= 32
 
 @needs_openvdb
 def test_volume_ramp_resamples_long_tables(ext, scene):
