@@ -17,6 +17,7 @@ import numpy as np
 from mathutils import Matrix
 
 from . import nodes
+from .colors import linear_to_srgb, rgba_to_linear
 from .scene import find_collection, find_object
 
 __all__ = ["sync_volume", "vdb_path", "update_ramp"]
@@ -52,8 +53,8 @@ def _ensure_vdb(volume):
     return path
 
 
-#: Stop placement ends when the ramp is this close to the table everywhere (display RGB; half
-#: an 8-bit step), or when the ramp is full.
+#: Stop placement ends when the ramp is this close to the table at every probe (display RGB;
+#: half an 8-bit step), or when the ramp is full.
 RAMP_TOLERANCE = 0.5 / 255
 _PROBES = 15  # points per stop interval at which the ramp is compared with the table
 
@@ -65,11 +66,10 @@ def ramp_stops(tf, max_stops=None):
     (sRGB) values, so a ramp with only the table's rows differs from the table between rows
     of different colours (black to white: 0.74 instead of 0.5 at the middle). The stops are
     the table's rows, then, one at a time, the table's colour where the ramp is furthest from
-    it, until it is within :data:`RAMP_TOLERANCE` everywhere or holds ``max_stops``
+    it, until it is within :data:`RAMP_TOLERANCE` at every probe or holds ``max_stops``
     (32, the most a Color Ramp holds). A table of more rows is sampled at evenly spaced
     densities instead. Steps (equal keys) stay steps.
     """
-    from .colors import linear_to_srgb, rgba_to_linear
     max_stops = max_stops or nodes.MAX_RAMP_STOPS
     if len(tf.keys) > max_stops:
         keys = np.linspace(0.0, 1.0, max_stops)

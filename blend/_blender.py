@@ -75,7 +75,8 @@ def finish(code):
     """
     bpy = sys.modules.get("bpy")
     if (bpy is not None and not bpy.app.binary_path and bpy.app.version < (4, 4)
-            and any(n.endswith(".virtual_ray_caster") for n in bpy.context.preferences.addons.keys())):
+            and any(name.endswith(".virtual_ray_caster")
+                    for name in bpy.context.preferences.addons.keys())):
         sys.stdout.flush()
         sys.stderr.flush()
         os._exit(code)
