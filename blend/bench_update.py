@@ -29,6 +29,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 import bpy  # noqa: E402
 import addon_utils  # noqa: E402
 
+import _blender  # noqa: E402
 from assemble_extension import assemble  # noqa: E402
 
 CASES = [(8, 0.01, 0.100), (16, 0.005, 0.300)]  # (pixels per side, sample distance, target s)
@@ -105,4 +106,4 @@ def main(argv=None):
 
 
 if __name__ == "__main__":
-    sys.exit(main())
+    _blender.finish(main())
