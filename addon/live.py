@@ -169,7 +169,11 @@ def update_scene(scene, raise_errors=False):
                         "rays": len(frame.records), "samples": len(samples["positions"])}
         try:
             volume_object.sync_volume(scene, props.show_volume, vol, tf)
-        except (ValueError, OSError, ImportError) as exc:
+        except ImportError:  # no OpenVDB bindings in this Blender
+            _report(props, RuntimeError(volume_object.NO_OPENVDB))
+            if raise_errors:
+                raise
+        except (ValueError, OSError) as exc:
             _report(props, RuntimeError(f"the Volume object could not be made: {exc}"))
             if raise_errors:
                 raise

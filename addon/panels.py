@@ -10,7 +10,7 @@ import os
 
 import bpy
 
-from . import compute, icons, live, preview_image, ramp_sync, ray_calc, tutorial
+from . import compute, icons, live, preview_image, ramp_sync, ray_calc, tutorial, volume_object
 from .ui_operators import PRESET_ITEMS
 
 __all__ = ["classes", "CATEGORY"]
@@ -128,7 +128,12 @@ class RAYCAST_PT_voxel_grid(_Panel, bpy.types.Panel):
             col.label(text=f"Spacing: {sx:.4g} x {sy:.4g} x {sz:.4g}")
             lo, hi = vol.value_range
             col.label(text=f"Value range: {lo:.6g} to {hi:.6g} (densities 0 to 1)")
-        layout.prop(p, "show_volume")
+        row = layout.row()
+        row.active = volume_object.openvdb_available()
+        row.prop(p, "show_volume")
+        if not row.active:
+            _labels(layout, "This Blender has no OpenVDB Python module, so no Volume object "
+                    "(the rays and images do not need it).", context, icon="INFO")
 
 
 # -- ray casting ----------------------------------------------------------------------------

@@ -20,9 +20,25 @@ from . import nodes
 from .colors import linear_to_srgb, rgba_to_linear
 from .scene import find_collection, find_object
 
-__all__ = ["sync_volume", "vdb_path", "update_ramp"]
+__all__ = ["sync_volume", "vdb_path", "update_ramp", "ramp_stops", "openvdb_available",
+           "NO_OPENVDB"]
 
 _WRITTEN = {}  # id(volume) -> path of its .vdb, for this session
+_OPENVDB = []  # [bool] once looked for
+
+#: What the panel and the error say when this Blender has no OpenVDB Python module.
+NO_OPENVDB = ("Show Volume needs OpenVDB's Python module, which this Blender lacks (Blender's "
+              "own builds have it: pyopenvdb in 3.5-4.3, openvdb from 4.4; some Linux "
+              "distributions' builds leave it out). The rays, samples and rendered image "
+              "do not need it.")
+
+
+def openvdb_available():
+    """Whether the core can write .vdb files here (looked for once per session: draw() asks)."""
+    if not _OPENVDB:
+        from .raycast_core import _openvdb
+        _OPENVDB.append(_openvdb.available())
+    return _OPENVDB[0]
 
 
 def _cache_dir():

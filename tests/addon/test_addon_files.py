@@ -1,5 +1,6 @@
 """Files: the .blend keeps every setting, and the optional OpenVDB Volume object."""
 
+import importlib
 import os
 
 import numpy as np
@@ -133,7 +134,7 @@ def test_volume_object_follows_grid_and_table(ext, scene):
     assert datablock_counts() == made
 
 
-def test_volume_object_without_openvdb_reports_what_to_install_and_keeps_the_scene(
+def test_volume_object_without_openvdb_says_which_blenders_have_it_and_keeps_the_scene(
         ext, scene, monkeypatch):
     def no_bindings():
         raise ImportError(ext.rc._openvdb._HELP)
@@ -142,8 +143,9 @@ def test_volume_object_without_openvdb_reports_what_to_install_and_keeps_the_sce
     before = datablock_counts()
     names = sorted(ob.name for ob in scene.objects)
     scene.raycast.show_volume = True
-    assert scene.raycast.last_error.startswith("the Volume object could not be made: ")
-    assert "pip install bpy==5.0.1" in scene.raycast.last_error
+    vo = importlib.import_module(ext.name + ".volume_object")
+    assert scene.raycast.last_error == vo.NO_OPENVDB
+    assert "pyopenvdb in 3.5-4.3, openvdb from 4.4" in scene.raycast.last_error
     assert datablock_counts() == before
     assert sorted(ob.name for ob in scene.objects) == names
     assert len(ext.live.frame(scene).records) > 0  # the rays are still cast and drawn
@@ -156,7 +158,6 @@ def _ramp_display(keys, colors, x):
 
 
 def test_ramp_stops_follow_the_tables_display_colours(ext):
-    import importlib
     vo = importlib.import_module(ext.name + ".volume_object")
     tf = ext.rc.TransferFunction([(0.0, (0, 0, 0, 0)), (1.0, (1, 1, 1, 1))])
     x = np.linspace(0.0, 1.0, 1001)
@@ -170,7 +171,6 @@ def test_ramp_stops_follow_the_tables_display_colours(ext):
 
 
 def test_ramp_stops_keep_a_step_a_step(ext):
-    import importlib
     vo = importlib.import_module(ext.name + ".volume_object")
     rows = [(0.0, (0, 0, 0, 0)), (0.5, (1, 0, 0, 0.5)), (0.5, (0, 0, 1, 1)), (1.0, (1, 1, 1, 1))]
     keys, colors = vo.ramp_stops(ext.rc.TransferFunction(rows))

@@ -207,6 +207,15 @@ def test_pre_integration_without_opacity_correction_is_greyed_and_explained(ext,
     assert "preintegrated needs opacity_correction=True" in p.last_error
 
 
+@pytest.mark.parametrize("available", [True, False])
+def test_show_volume_is_greyed_and_explained_without_openvdb(ext, scene, monkeypatch, available):
+    monkeypatch.setattr(_mod(ext, "volume_object"), "_OPENVDB", [available])
+    rec = ui.draw(_mod(ext, "panels").RAYCAST_PT_voxel_grid)
+    assert rec.layout_flag("show_volume") is available
+    note = "This Blender has no OpenVDB Python module"
+    assert (note in rec.texts()) is not available
+
+
 @pytest.mark.parametrize("method, option, value, note", [
     ("accumulate", "preintegrated", True, "pre-integrated: row n is segment n"),
     ("maximum", "exact_maximum", True, "exact maximum: max over the chord"),
