@@ -113,7 +113,10 @@ if _AVAILABLE:  # pragma: no branch
     _F32, _F64, _I32, _I64 = ir.FloatType(), ir.DoubleType(), ir.IntType(32), ir.IntType(64)
 
     def _vector_table_ok():
-        """True when this CPU has AVX-512 (``vpermps`` on 16 lanes)."""
+        """True when this CPU has AVX-512 (``vpermps`` on 16 lanes). RAYCAST_NO_AVX512=1
+        answers False, as a CPU without it does (a test compiles the portable lanes so)."""
+        if os.environ.get("RAYCAST_NO_AVX512"):
+            return False
         return bool(_llvm.get_host_cpu_features().get("avx512f", False))
 
     def _lanes(t):

@@ -236,6 +236,42 @@ def test_vector_table_step_is_the_scalar_loop_bit_for_bit(tf, monkeypatch):
         assert vector[..., 3].max() > 0.3
 
 
+_PORTABLE_LANES = r"""
+import numpy as np
+import raycast_core as rc
+from raycast_core import _numba
+assert not _numba._vector_table_ok() and not _numba._VEC_TABLE
+vol = rc.datasets.load("marschner_lobb", size=24)
+tf = rc.datasets.recommended("marschner_lobb")
+cam = rc.Camera.look_at((2.5, 1.5, 2.0), (0, 0, 0), fov=35, width=24, height=20)
+s = rc.Settings(sample_distance=0.01, opacity_cutoff=0.97)
+scalar = rc.render(vol, tf, cam, s, engine="numba")     # what a CPU without AVX-512 runs
+_numba._VEC_TABLE = True                                # the portable lanes, run anyway
+lanes = rc.render(vol, tf, cam, s, engine="numba")
+numpy = rc.render(vol, tf, cam, s, engine="numpy")
+np.testing.assert_array_equal(lanes, scalar)
+np.testing.assert_allclose(scalar, numpy, atol=1e-6)
+assert len(tf.keys) <= 16 and scalar[..., 3].max() > 0.3
+print("OK")
+"""
+
+
+@needs_numba
+def test_kernels_compile_and_agree_without_avx512(tmp_path):
+    """As on a CPU without AVX-512 (RAYCAST_NO_AVX512=1, a fresh Numba cache so nothing
+    compiled for this CPU is reused): the kernels compile with the table step's portable
+    lane-by-lane lookup, the scalar loop gives the NumPy image, and the portable lanes, made
+    to run, give the scalar loop's image bit for bit."""
+    import os
+    import subprocess
+    import sys
+    env = dict(os.environ, RAYCAST_NO_AVX512="1", NUMBA_CACHE_DIR=str(tmp_path))
+    env.pop("RAYCAST_NO_SIMD", None)
+    r = subprocess.run([sys.executable, "-c", _PORTABLE_LANES], env=env, capture_output=True,
+                       text=True, timeout=600)
+    assert r.returncode == 0 and r.stdout.strip().endswith("OK"), r.stderr[-3000:]
+
+
 @needs_numba
 @pytest.mark.parametrize("dtype, order", [(np.uint8, "C"), (np.uint8, "F"), (np.uint16, "C"),
                                           (np.float32, "F"), (np.float64, "C")])
