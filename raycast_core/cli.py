@@ -39,7 +39,7 @@ def _add_volume_args(p):
                    help="stored values mapped to densities 0 and 1")
 
 
-def _add_render_args(p):
+def _add_render_args(p, size=256):
     g = p.add_argument_group("ray casting")
     g.add_argument("--method", choices=METHODS, default="accumulate", help="compositing method")
     g.add_argument("--sample-distance", type=float, default=0.1,
@@ -70,8 +70,8 @@ def _add_render_args(p):
                    help="transfer function: a preset name (see `datasets`) or a JSON file; "
                         "default the dataset's recommended table")
     c = p.add_argument_group("camera")
-    c.add_argument("--size", nargs="+", type=int, default=[256], metavar="N",
-                   help="image size: W [H] in pixels (default 256)")
+    c.add_argument("--size", nargs="+", type=int, default=[size], metavar="N",
+                   help=f"image size: W [H] in pixels (default {size})")
     c.add_argument("--camera-position", nargs=3, type=float, metavar=("X", "Y", "Z"),
                    default=DEFAULT_CAMERA_POSITION, help="default 0.8 -3.6 1.2 (in front of the grid, a little above)")
     c.add_argument("--camera-target", nargs=3, type=float, metavar=("X", "Y", "Z"),
@@ -342,12 +342,12 @@ def build_parser():
                        description="Cast the ray of one pixel and print how its colour was "
                                    "composited, sample by sample.")
     _add_volume_args(y)
-    _add_render_args(y)
+    _add_render_args(y, size=8)  # the pixel screen's size in the add-on
     y.add_argument("--pixel", nargs=2, type=int, metavar=("ROW", "COL"),
                    help="pixel (row 0 at the top); default the centre")
     y.add_argument("--decimals", type=whole_number, default=3, help="digits in the table (default 3)")
     y.add_argument("--csv", help="also write the table to this CSV file")
-    y.set_defaults(func=cmd_ray, size=[8])
+    y.set_defaults(func=cmd_ray)
 
     i = sub.add_parser("info", help="dims, dtype, value range and histogram of a volume")
     _add_volume_args(i)

@@ -192,6 +192,14 @@ def test_ray_prints_the_breakdown_table(sandbox):
     assert_nothing_else_written(sandbox)
 
 
+def test_ray_and_render_help_give_the_size_each_uses(sandbox):
+    # ray's default is the add-on's 8 x 8 pixel screen, render's a 256 x 256 image
+    assert "(default 8)" in run_cli(sandbox, "ray", "--help").stdout
+    assert "(default 256)" in run_cli(sandbox, "render", "--help").stdout
+    r = run_cli(sandbox, "ray", "--dataset", "buckyball", "--sample-distance", "0.2")
+    assert r.returncode == 0 and "pixel (row 4, col 4) of 8x8" in r.stdout, r.stderr
+
+
 def test_ray_table_matches_the_api_record(sandbox):
     r = run_cli(sandbox, "ray", "--dataset", "shells", "--pixel", "2", "3", "--size", "6",
                 "--method", "accumulate", "--sample-distance", "0.2",
