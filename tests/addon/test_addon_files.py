@@ -116,12 +116,13 @@ def test_volume_object_follows_grid_and_table(ext, scene):
     assert np.allclose(np.array(vol_ob.matrix_world), np.array(grid.matrix_world), atol=1e-6)
     # the material's Color Ramp is the transfer function: a stop at each row, its colour
     # linearised, and between rows (the ramp interpolates linear colours) the table's
-    # display colours to within about 1/255
+    # display colours to within 2/255
     ramp = data.materials[0].node_tree.nodes["Transfer Function"].color_ramp
     _assert_ramp_shows(ramp, p)
     p.transfer_function[1].color = (0.5, 0.0, 1.0, 0.5)
     _assert_ramp_shows(ramp, p)
-    stop = next(e for e in ramp.elements if abs(e.position - p.transfer_function[1].density) < 1e-6)
+    d1 = p.transfer_function[1].density
+    stop = next(e for e in ramp.elements if abs(e.position - d1) < 1e-6)
     assert tuple(stop.color) == pytest.approx((0.21404, 0.0, 1.0, 0.5), abs=1e-5)
     # off hides it; toggling again makes nothing new
     made = datablock_counts()
@@ -178,6 +179,7 @@ def test_ramp_stops_keep_a_step_a_step(ext):
     assert keys[i + 1] == 0.5 and np.sum(keys == 0.5) == 2
     assert tuple(colors[i]) == (1, 0, 0, 0.5) and tuple(colors[i + 1]) == (0, 0, 1, 1)
     assert len(keys) <= 32
+
 
 @needs_openvdb
 def test_volume_ramp_resamples_long_tables(ext, scene):
