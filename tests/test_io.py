@@ -275,39 +275,49 @@ def _write_grids(vdb, path, specs):
     for cls, name, value in specs:
         g = cls()
         g.name = name
-        dtype = np.int32 if cls is vdb.Int32Grid else np.float32
-        g.copyFromArray(np.full((2, 2, 2), value, dtype=dtype))
+        g.copyFromArray(np.full((2, 2, 2), value, dtype=type(value)))
         grids.append(g)
     vdb.write(str(path), grids)
     return path
+
+
+def _labels(vdb):
+    """A non-float grid: Int32Grid of 7s, or where the bindings lack it (pyopenvdb 10, as
+    Blender 3.5-4.1 ship) a BoolGrid of True; and the dtype and maximum it loads as (a bool
+    grid loads as uint8)."""
+    if hasattr(vdb, "Int32Grid"):
+        return (vdb.Int32Grid, "labels", np.int32(7)), (np.int32, 7)
+    return (vdb.BoolGrid, "labels", np.bool_(True)), (np.uint8, 1)
 
 
 @needs_vdb
 def test_vdb_default_grid_is_the_float_grid_named_density(tmp_path):
     vdb = _openvdb.import_openvdb()
     path = _write_grids(vdb, tmp_path / "multi.vdb", [
-        (vdb.Int32Grid, "labels", 7), (vdb.FloatGrid, "temperature", 2.0),
-        (vdb.FloatGrid, "density", 0.5)])
+        _labels(vdb)[0], (vdb.FloatGrid, "temperature", np.float32(2.0)),
+        (vdb.FloatGrid, "density", np.float32(0.5))])
     assert load_volume(path).data.max() == 0.5
 
 
 @needs_vdb
 def test_vdb_default_grid_skips_non_float_grids(tmp_path):
     vdb = _openvdb.import_openvdb()
+    (cls, _, value), _ = _labels(vdb)
     path = _write_grids(vdb, tmp_path / "two.vdb", [
-        (vdb.Int32Grid, "a_labels", 7), (vdb.FloatGrid, "temperature", 2.0)])
+        (cls, "a_labels", value), (vdb.FloatGrid, "temperature", np.float32(2.0))])
     assert load_volume(path).data.max() == 2.0
 
 
 @needs_vdb
 def test_vdb_grid_argument_picks_a_grid_by_name(tmp_path):
     vdb = _openvdb.import_openvdb()
+    grid, (dtype, top) = _labels(vdb)
     path = _write_grids(vdb, tmp_path / "multi.vdb", [
-        (vdb.Int32Grid, "labels", 7), (vdb.FloatGrid, "temperature", 2.0),
-        (vdb.FloatGrid, "density", 0.5)])
+        grid, (vdb.FloatGrid, "temperature", np.float32(2.0)),
+        (vdb.FloatGrid, "density", np.float32(0.5))])
     assert load_volume(path, grid="temperature").data.max() == 2.0
     labels = load_volume(path, grid="labels")
-    assert labels.dtype == np.int32 and labels.data.max() == 7
+    assert labels.dtype == dtype and labels.data.max() == top
     with pytest.raises(ValueError, match="'smoke'.*'temperature'"):
         load_volume(path, grid="smoke")
 
