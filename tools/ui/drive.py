@@ -63,6 +63,8 @@ STEPS = [
          needs=[("tutorial",)]),
     dict(id="material_preview", what="the scene in Material Preview shading (EEVEE)",
          needs=[("role", "samples")]),
+    dict(id="show_volume", what="Show Volume: the grid as a Blender Volume object (OpenVDB), "
+         "in Material Preview", needs=[("role", "grid")]),
     dict(id="final_window", what="a screenshot of the whole window"),
 ]
 
@@ -822,6 +824,43 @@ def step_material_preview(spec):
     screenshot("viewport_material_preview", "the ray casting scene in Material Preview")
     shading.type = before
     yield 0.3
+
+
+def step_show_volume(spec):
+    props = scene().raycast
+    if not hasattr(props, "show_volume"):
+        raise Skip("the add-on has no show_volume setting")
+    props.dataset = "shells"
+    yield 0.5
+    props.show_volume = True
+    yield 0.5
+    vol = next((ob for ob in scene().objects if ob.get("raycast_role") == "volume"), None)
+    if props.last_error or vol is None:
+        raise RuntimeError("Show Volume: last_error %r, volume object %r" % (props.last_error,
+                                                                            vol))
+    data = vol.data
+    data.grids.load()
+    names = [g.name for g in data.grids]
+    if "density" not in names or data.grids.error_message:
+        raise RuntimeError("the Volume's grids: %s (error %r)" % (names,
+                                                                   data.grids.error_message))
+    ramp = data.materials[0].node_tree.nodes["Transfer Function"].color_ramp
+    log("Volume object %s: grids %s, file %s, %d ramp stops" % (vol.name, names,
+                                                                data.filepath,
+                                                                len(ramp.elements)))
+    win, area, reg, _ = view3d()
+    shading = area.spaces.active.shading
+    before = shading.type
+    shading.type = "MATERIAL"
+    yield 6.0      # EEVEE compiles the volume shader on llvmpipe
+    redraw()
+    yield 2.0
+    screenshot("viewport_volume", "Show Volume: the shells grid as a Blender Volume (EEVEE)")
+    shading.type = before
+    props.show_volume = False
+    yield 0.3
+    if not (vol.hide_viewport and vol.hide_render):
+        raise RuntimeError("Show Volume off did not hide the Volume object")
 
 
 def step_final_window(spec):

@@ -95,10 +95,12 @@ if [ -d "$SHARED_DATA" ]; then bind "$SHARED_DATA" /vrc/data ro; else mkdir -p "
 cp /etc/resolv.conf "$T/etc/resolv.conf"
 [ -e "$T/etc/mtab" ] || ln -s /proc/self/mounts "$T/etc/mtab"
 
-# the add-on needs NumPy (Debian's blender does not pull it in); xdotool drives the mouse
-if ! in_chroot python3 -c "import numpy" 2>/dev/null || ! in_chroot sh -c "command -v xdotool" >/dev/null; then
-  say "installing python3-numpy and xdotool in the chroot"
-  in_chroot apt-get install -y -q --no-install-recommends python3-numpy xdotool > "$OUT/apt.log" 2>&1 \
+# the add-on needs NumPy (Debian's blender does not pull it in), its Volume object OpenVDB's
+# Python module (Debian's blender has none; python3-openvdb is pyopenvdb, as Blender 3.5-4.3
+# ship); xdotool drives the mouse
+if ! in_chroot python3 -c "import numpy, pyopenvdb" 2>/dev/null || ! in_chroot sh -c "command -v xdotool" >/dev/null; then
+  say "installing python3-numpy, python3-openvdb and xdotool in the chroot"
+  in_chroot apt-get install -y -q --no-install-recommends python3-numpy python3-openvdb xdotool > "$OUT/apt.log" 2>&1 \
     || { tail -20 "$OUT/apt.log"; say "ERROR: apt-get in the chroot failed"; exit 2; }
   in_chroot apt-get clean
 fi
