@@ -813,7 +813,8 @@ def step_tutorial(spec):
     RESULT["tutorial_steps"] = len(set(seen))
 
 
-def step_material_preview(spec):
+def _material_preview_shot(name, what):
+    """A screenshot in Material Preview shading (then the shading as it was)."""
     win, area, reg, _ = view3d()
     shading = area.spaces.active.shading
     before = shading.type
@@ -821,9 +822,14 @@ def step_material_preview(spec):
     yield 6.0      # EEVEE compiles its shaders on llvmpipe
     redraw()
     yield 2.0
-    screenshot("viewport_material_preview", "the ray casting scene in Material Preview")
+    screenshot(name, what)
     shading.type = before
     yield 0.3
+
+
+def step_material_preview(spec):
+    yield from _material_preview_shot("viewport_material_preview",
+                                      "the ray casting scene in Material Preview")
 
 
 def step_show_volume(spec):
@@ -848,15 +854,8 @@ def step_show_volume(spec):
     log("Volume object %s: grids %s, file %s, %d ramp stops" % (vol.name, names,
                                                                 data.filepath,
                                                                 len(ramp.elements)))
-    win, area, reg, _ = view3d()
-    shading = area.spaces.active.shading
-    before = shading.type
-    shading.type = "MATERIAL"
-    yield 6.0      # EEVEE compiles the volume shader on llvmpipe
-    redraw()
-    yield 2.0
-    screenshot("viewport_volume", "Show Volume: the shells grid as a Blender Volume (EEVEE)")
-    shading.type = before
+    yield from _material_preview_shot("viewport_volume", "Show Volume: the shells grid as a "
+                                      "Blender Volume (EEVEE)")
     props.show_volume = False
     yield 0.3
     if not (vol.hide_viewport and vol.hide_render):
