@@ -89,7 +89,16 @@ def _transform_key(objs):
 
 
 def _source(props):
-    return (props.dataset, props.filepath)
+    """What the scene shows: the dataset, or the file with the raw fields it was read with."""
+    return (props.dataset, props.filepath, tuple(props.file_dims), props.file_dtype,
+            tuple(props.file_spacing))
+
+
+def _restore_source(props, source):
+    """Set the settings back to :func:`_source`'s ``source`` (no updates run)."""
+    with suspended():
+        (props.dataset, props.filepath, props.file_dims, props.file_dtype,
+         props.file_spacing) = source
 
 
 def _sync_render_aspect(scene, width, height):
@@ -324,8 +333,7 @@ def dataset_changed(scene):
     except (ValueError, OSError, ImportError) as exc:
         _report(props, exc)
         if state.good_source is not None:
-            with suspended():
-                props.dataset, props.filepath = state.good_source
+            _restore_source(props, state.good_source)
         return
     # the user's table for this grid if they edited one before, else its recommended one
     try:
@@ -357,8 +365,7 @@ def _load_in_background(scene, state):
     kw = {k: v if k == "dtype" else tuple(v) for k, v in compute.file_arguments(props).items()}
     kw["filepath"] = path
     if state.good_source is not None:
-        with suspended():
-            props.dataset, props.filepath = state.good_source
+        _restore_source(props, state.good_source)
     _later(lambda: _open_later(window, kw))
     return True
 

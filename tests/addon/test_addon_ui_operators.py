@@ -454,6 +454,20 @@ def test_typed_big_file_that_fails_to_load_leaves_the_scene_as_it_was(ext, scene
         queued.pop()()   # the operator reports the core's error (an exception when headless)
     assert (p.dataset, p.filepath, ext.live.frame(scene).volume.shape) == before
 
+
+def test_a_failed_typed_path_keeps_the_raw_fields_of_the_file_on_screen(ext, scene, tmp_path):
+    p = scene.raycast
+    raw = tmp_path / "scan.raw"            # no dims in the name, no sidecar: the user gave them
+    (np.arange(6 * 5 * 4) % 256).astype(np.uint8).tofile(raw)
+    assert bpy.ops.raycast.open_volume(filepath=str(raw), dims=(6, 5, 4),
+                                       dtype="uint8") == {"FINISHED"}
+    shown = (p.dataset, p.filepath, tuple(p.file_dims), p.file_dtype)
+    p.filepath = str(tmp_path / "missing_8x8x8_uint8.raw")   # typed: fails to load
+    assert "not found" in p.last_error
+    assert (p.dataset, p.filepath, tuple(p.file_dims), p.file_dtype) == shown
+    p.sample_distance = 0.2                 # the next recast still reads the file
+    assert ext.live.frame(scene).volume.shape == (6, 5, 4) and "not found" not in p.last_error
+
 # -- render preview and picking -------------------------------------------------------------
 def test_render_preview_image_is_the_pixel_screen(ext, scene):
     pv = mod(ext, "preview_image")
