@@ -322,10 +322,14 @@ def dataset_changed(scene):
     if _suspend:
         return
     props = scene.raycast
+    state = _state(scene)
     if props.dataset == "FILE" and not props.filepath:
         props.last_error = "choose a volume file (File Path) to cast through it"
+        if state.good_source is not None and state.good_source[0] == "FILE":
+            # the path of the file on screen was cleared: keep it (else every recast fails);
+            # From File just picked has no file yet, and waits for one
+            _restore_source(props, state.good_source)
         return
-    state = _state(scene)
     if _load_in_background(scene, state):
         return
     try:

@@ -468,6 +468,26 @@ def test_a_failed_typed_path_keeps_the_raw_fields_of_the_file_on_screen(ext, sce
     p.sample_distance = 0.2                 # the next recast still reads the file
     assert ext.live.frame(scene).volume.shape == (6, 5, 4) and "not found" not in p.last_error
 
+
+def test_clearing_the_path_of_the_file_on_screen_keeps_it(ext, scene, tmp_path):
+    p = scene.raycast
+    raw = tmp_path / "small_6x5x4_uint8.raw"
+    (np.arange(120) % 256).astype(np.uint8).tofile(raw)
+    p.dataset = "FILE"
+    p.filepath = str(raw)
+    p.filepath = ""
+    assert p.last_error == "choose a volume file (File Path) to cast through it"
+    assert (p.dataset, p.filepath) == ("FILE", str(raw))
+    p.sample_distance = 0.2                  # recasts still read the file
+    assert not p.last_error and ext.live.frame(scene).volume.shape == (6, 5, 4)
+
+
+def test_from_file_without_a_path_waits_for_one(ext, scene):
+    p = scene.raycast
+    p.dataset = "FILE"                       # picked from the menu: no file yet
+    assert (p.dataset, p.filepath) == ("FILE", "")
+    assert p.last_error == "choose a volume file (File Path) to cast through it"
+
 # -- render preview and picking -------------------------------------------------------------
 def test_render_preview_image_is_the_pixel_screen(ext, scene):
     pv = mod(ext, "preview_image")
