@@ -19,6 +19,10 @@ __all__ = ["TransferFunctionRow", "SavedTableRow", "SavedTable", "RayCastingSett
 
 #: Steps of the tutorial (``tutorial_step`` runs from 0 to TUTORIAL_STEPS - 1).
 TUTORIAL_STEPS = 17
+#: Options of the path properties a .blend keeps: from Blender 4.5 a path property takes '//'
+#: (the .blend's folder) only when it says so (else a warning at each such path).
+PATH_OPTIONS = {"ANIMATABLE"} | ({"PATH_SUPPORTS_BLEND_RELATIVE"}
+                                 if bpy.app.version >= (4, 5, 0) else set())
 
 
 def _stable_id(identifier):
@@ -131,7 +135,8 @@ class RayCastingSettings(bpy.types.PropertyGroup):
         items=DATASETS, default=DATASETS[0][0], update=_dataset_changed)
     filepath: StringProperty(
         name="File Path", description="A volume file (.raw, .raw.gz, .npy, .vdb), used when "
-        "Voxel Grid is From File", subtype="FILE_PATH", update=_filepath_changed)
+        "Voxel Grid is From File", subtype="FILE_PATH", options=PATH_OPTIONS,
+        update=_filepath_changed)
     file_dims: bpy.props.IntVectorProperty(
         name="Dimensions", description="Voxels along x, y and z of a raw file (0: from its "
         "sidecar or name)", size=3, min=0, default=(0, 0, 0))
@@ -280,7 +285,8 @@ class RayCastingSettings(bpy.types.PropertyGroup):
         default=False)
     render_filepath: StringProperty(
         name="PNG File", description="Where Render Image writes the PNG ('//' is the "
-        ".blend's folder)", subtype="FILE_PATH", default="//ray_casting_render.png")
+        ".blend's folder)", subtype="FILE_PATH", options=PATH_OPTIONS,
+        default="//ray_casting_render.png")
     rendering: BoolProperty(
         name="Rendering", description="An image is being rendered (Esc cancels)",
         default=False, options={"SKIP_SAVE"})

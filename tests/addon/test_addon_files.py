@@ -91,6 +91,21 @@ def _assert_ramp_shows(ramp, p):
         assert np.abs(shown - table).max() <= 2 / 255, x
 
 
+def test_paths_relative_to_the_blend_are_taken_without_a_warning(ext, scene, tmp_path):
+    import warnings
+    p = scene.raycast
+    raw = tmp_path / "small_6x5x4_uint8.raw"
+    (np.arange(120) % 256).astype(np.uint8).tofile(raw)
+    bpy.ops.wm.save_as_mainfile(filepath=str(tmp_path / "lesson.blend"))
+    with warnings.catch_warnings(record=True) as seen:
+        warnings.simplefilter("always")    # Blender 4.5+ warns where '//' is not declared
+        p.render_filepath = "//renders/ray_casting.png"
+        p.dataset = "FILE"
+        p.filepath = "//small_6x5x4_uint8.raw"
+    assert [str(w.message) for w in seen if "relative" in str(w.message)] == []
+    assert not p.last_error and ext.live.frame(scene).volume.shape == (6, 5, 4)
+
+
 @needs_openvdb
 def test_volume_object_follows_grid_and_table(ext, scene):
     p = scene.raycast
