@@ -206,14 +206,26 @@ class TransferFunction:
             raise ValueError(f"{source}: {exc}") from None
 
     def save(self, path):
-        """Write the table to a JSON file."""
+        """Write the table to a JSON file; errors name the file."""
+        path = os.fspath(path)
+        folder = os.path.dirname(os.path.abspath(path))
+        if not os.path.isdir(folder):
+            raise FileNotFoundError(f"cannot write {path}: the folder {folder} does not exist")
+        if os.path.isdir(path):
+            raise IsADirectoryError(f"cannot write {path}: it is a folder")
+        text = self.to_json()    # before opening: a table that cannot be written leaves no file
         with open(path, "w", encoding="utf-8") as f:
-            f.write(self.to_json())
+            f.write(text)
 
     @classmethod
     def load(cls, path):
         """Read a table from a JSON file; errors name the file."""
         path = os.fspath(path)
+        if not os.path.exists(path):
+            raise FileNotFoundError(f"transfer function file not found: {path}")
+        if os.path.isdir(path):
+            raise IsADirectoryError(f"expected a transfer function file (.json), got a "
+                                    f"directory: {path}")
         try:
             with open(path, encoding="utf-8") as f:
                 text = f.read()

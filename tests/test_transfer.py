@@ -226,6 +226,22 @@ def test_load_of_json_with_a_bad_row_is_a_value_error(tmp_path):
         rc.TransferFunction.load(path)
 
 
+def test_load_of_a_missing_file_or_a_folder_names_it(tmp_path):
+    with pytest.raises(FileNotFoundError, match=r"transfer function file not found: .*nope\.json"):
+        rc.TransferFunction.load(tmp_path / "nope.json")
+    with pytest.raises(IsADirectoryError, match="got a directory"):
+        rc.TransferFunction.load(tmp_path)
+
+
+def test_save_into_a_missing_folder_names_it_and_writes_nothing(tmp_path):
+    tf = rc.TransferFunction([(0.0, (0, 0, 0, 0)), (1.0, (1, 1, 1, 1))])
+    with pytest.raises(FileNotFoundError, match=r"the folder .*missing does not exist"):
+        tf.save(tmp_path / "missing" / "t.json")
+    with pytest.raises(IsADirectoryError, match="it is a folder"):
+        tf.save(tmp_path)
+    assert list(tmp_path.iterdir()) == []
+
+
 # -- opacity correction --------------------------------------------------------------------
 
 def test_correction_is_identity_at_the_reference_distance():
