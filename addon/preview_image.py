@@ -128,7 +128,16 @@ def save_png(img, path):
     path = resolve_path(path)
     if not path.lower().endswith(".png"):
         path += ".png"
-    os.makedirs(os.path.dirname(path) or ".", exist_ok=True)
+    folder = os.path.dirname(path) or "."
+    try:
+        os.makedirs(folder, exist_ok=True)
+    except OSError as exc:
+        reason, above = exc.strerror, folder
+        while above and not os.path.exists(above):
+            above = os.path.dirname(above)
+        if above and not os.path.isdir(above):
+            reason = f"{above} is a file"
+        raise OSError(f"cannot write {path}: its folder cannot be made ({reason})") from None
     # a fresh image with the same pixels (Image.copy() would regenerate a blank one), so the
     # original stays a generated image, free of the file
     w, h = img.size
@@ -139,7 +148,10 @@ def save_png(img, path):
         copy.pixels.foreach_set(buf)
         copy.filepath_raw = path
         copy.file_format = "PNG"
-        copy.save()
+        try:
+            copy.save()
+        except RuntimeError as exc:
+            raise OSError(f"cannot write {path}: {str(exc).strip()}") from None
     finally:
         bpy.data.images.remove(copy)
     return path

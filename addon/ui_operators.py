@@ -617,15 +617,22 @@ class RAYCAST_OT_render_image(_JobModal, bpy.types.Operator):
         return self._finish(context, job.result, job.seconds)
 
     def _finish(self, context, pixels, seconds):
+        props = context.scene.raycast
         try:
-            img, path = finish_render(context.scene, pixels)
+            img, _ = finish_render(context.scene, pixels, save_png=False)
         except _ERRORS as exc:
             self.report({"ERROR"}, str(exc))
             return {"CANCELLED"}
         w, h = img.size
         info = render_summary(w, h, seconds, self._engine)
-        context.scene.raycast.last_render = info
-        self.report({"INFO"}, info + (f"; saved {path}" if path else ""))
+        props.last_render = info
+        if props.render_save_png:
+            try:
+                info += f"; saved {preview_image.save_png(img, props.render_filepath)}"
+            except OSError as exc:  # the image is rendered all the same
+                self.report({"WARNING"}, f"{info}; the PNG was not written: {exc}")
+                return {"FINISHED"}
+        self.report({"INFO"}, info)
         return {"FINISHED"}
 
 

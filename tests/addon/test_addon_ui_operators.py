@@ -595,6 +595,23 @@ def test_render_image_with_progress_into_a_blender_image(ext, scene, tmp_path):
     assert re.fullmatch(rf"Rendered 40 x 30 in \d+\.\d\d s \({engine}\)", p.last_render)
 
 
+def test_render_image_keeps_the_image_when_its_png_cannot_be_written(ext, scene, tmp_path):
+    p = scene.raycast
+    blocker = tmp_path / "notes.txt"
+    blocker.write_text("a file where the PNG's folder would go")
+    p.render_width, p.render_height = 16, 12
+    p.render_save_png = True
+    p.render_filepath = str(blocker / "render.png")
+    assert bpy.ops.raycast.render_image() == {"FINISHED"}    # a warning, not an error
+    img = mod(ext, "preview_image").find_image("render")
+    assert tuple(img.size) == (16, 12) and p.render_count == 1
+    assert p.last_render.startswith("Rendered 16 x 12 in ")
+    assert sorted(q.name for q in tmp_path.iterdir()) == ["notes.txt"]
+    with pytest.raises(OSError, match=r"cannot write .*notes\.txt/render\.png: its folder "
+                                      r"cannot be made \(.*notes\.txt is a file\)"):
+        mod(ext, "preview_image").save_png(img, str(blocker / "render.png"))
+
+
 def test_render_image_takes_the_compiled_engine_where_blender_has_numba(ext, scene):
     # Blender brings no Numba; installed into its Python (pip install numba), Render Image
     # uses the compiled kernels, with the NumPy path's image (runs where bpy and numba are
