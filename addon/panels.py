@@ -66,9 +66,13 @@ class RAYCAST_MT_local_volumes(bpy.types.Menu):
 
     def draw(self, context):
         layout = self.layout
-        from .properties import local_volumes
+        from .properties import local_volumes, local_volumes_folder
         found = local_volumes(context)
         if not found:
+            folder = local_volumes_folder(context)
+            if folder and not os.path.isdir(folder):
+                layout.label(text=f"The Local Volumes folder does not exist: {folder}",
+                             icon="ERROR")
             layout.label(text="No local volumes found: choose their folder in the add-on's "
                               "preferences")
             return

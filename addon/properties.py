@@ -334,12 +334,17 @@ class RayCasterPreferences(bpy.types.AddonPreferences):
         self.layout.prop(self, "data_dir")
 
 
-def local_volumes(context=None):
-    """The real volumes of the Local Volumes menu (the preference's folder, else the core's)."""
+def local_volumes_folder(context=None):
+    """The Local Volumes menu's folder: the preference's, else None (the core's default)."""
     context = context or bpy.context
     addon = context.preferences.addons.get(__package__) if context.preferences else None
     folder = getattr(addon.preferences, "data_dir", "") if addon is not None else ""
-    return rc.datasets.local_volumes(bpy.path.abspath(folder) if folder else None)
+    return bpy.path.abspath(folder) if folder else None
+
+
+def local_volumes(context=None):
+    """The real volumes of the Local Volumes menu (the preference's folder, else the core's)."""
+    return rc.datasets.local_volumes(local_volumes_folder(context))
 
 
 classes = (TransferFunctionRow, SavedTableRow, SavedTable, RayCastingSettings,

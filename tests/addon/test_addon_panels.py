@@ -207,6 +207,20 @@ def test_pre_integration_without_opacity_correction_is_greyed_and_explained(ext,
     assert "preintegrated needs opacity_correction=True" in p.last_error
 
 
+def test_local_volumes_menu_says_when_its_folder_does_not_exist(ext, scene, tmp_path):
+    prefs = bpy.context.preferences.addons[ext.name].preferences
+    menu = _mod(ext, "panels").RAYCAST_MT_local_volumes
+    try:
+        prefs.data_dir = str(tmp_path / "gone")
+        texts = ui.draw(menu).texts()
+        assert f"The Local Volumes folder does not exist: {tmp_path / 'gone'}" in texts
+        prefs.data_dir = str(tmp_path)         # there, but empty
+        texts = ui.draw(menu).texts()
+        assert "does not exist" not in texts and "No local volumes found" in texts
+    finally:
+        prefs.data_dir = ""
+
+
 @pytest.mark.parametrize("available", [True, False])
 def test_show_volume_is_greyed_and_explained_without_openvdb(ext, scene, monkeypatch, available):
     monkeypatch.setattr(_mod(ext, "volume_object"), "_OPENVDB", [available])
