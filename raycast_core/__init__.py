@@ -17,6 +17,7 @@ from .render import RenderCancelled, engine_used, render, render_rays
 from .sampling import intersect_box, intersect_volume, sample, segment_samples
 from .settings import METHODS, Settings
 from .transfer import Histogram, TransferFunction, correct_opacity, histogram
+from .trilinear import TrilinearBreakdown, sample_breakdown, trilinear_breakdown
 from .volume import Volume
 
 from . import datasets
@@ -27,6 +28,7 @@ __all__ = [
     "RenderCancelled", "Settings", "TransferFunction", "Volume", "cast_pixel", "cast_ray",
     "cast_rays", "composite", "correct_opacity", "datasets", "engine_used", "formulas",
     "histogram", "intersect_box", "intersect_volume", "load_volume", "render", "render_rays",
-    "sample", "save_volume", "segment_samples",
+    "sample", "save_volume", "segment_samples", "TrilinearBreakdown", "sample_breakdown",
+    "trilinear_breakdown",
 ]
 __version__ = "0.1.0"
