@@ -18,6 +18,7 @@ __all__ = ["settings_from_props", "transfer_function_from_props", "camera_from_o
            "horizontal_fov", "load_volume", "remember_volume", "cached_volume",
            "file_arguments", "Frame", "cast_frame", "ray_arrays",
            "sample_arrays", "screen_arrays", "sample_radius", "ray_radius",
+           "trilinear_of", "trilinear_arrays", "TRILINEAR_PARTS",
            "AFTER_LENGTH", "HOLD_SECONDS", "SECTION_BEFORE", "SECTION_INSIDE",
            "SECTION_AFTER", "SECTION_MISS"]
 
@@ -185,6 +186,7 @@ class Frame:
     settings: object
     width: int
     height: int
+    tf: object = None
 
     def records_of(self, row, col):
         """The drawn RayRecords of pixel (row, col): its centre ray, or its sub-rays."""
@@ -220,7 +222,7 @@ def cast_frame(volume, tf, camera, settings, draw_sub_rays=False):
         pixel = np.arange(H * W)
         sub = np.zeros(H * W, np.int64)
     return Frame(records=records, pixel=pixel, sub=sub, pixel_colors=pixel_colors,
-                 camera=camera, volume=volume, settings=settings, width=W, height=H)
+                 camera=camera, volume=volume, settings=settings, width=W, height=H, tf=tf)
 
 
 # -- sizes ----------------------------------------------------------------------------------
@@ -380,3 +382,73 @@ def screen_arrays(frame, screen_distance):
     corners = local @ cam.rotation.T + cam.position
     colors = frame.pixel_colors.reshape(-1, 4).copy()
     return corners, colors
+
+
+# -- the trilinear interpolation of one sample ----------------------------------------------
+#: ``raycast_part`` of the Trilinear Cell's points: the 8 voxels (spheres), the 4 x and 2 y
+#: lerp points and the interpolated point (smaller spheres), and the ends of its lines: the
+#: cell's edges along y and z (grey), the lerps' lines (its x edges, then along y, then
+#: along z) and, for a clamped point, the line from the sample to where it was interpolated.
+TRILINEAR_PARTS = {"voxel": 0, "x_lerp": 1, "y_lerp": 2, "point": 3, "cell_edge": 4,
+                   "lerp_line": 5, "clamp_line": 6}
+_EDGE_GREY = (0.6, 0.6, 0.6, 1.0)
+_LERP_YELLOW = (1.0, 0.8, 0.1, 1.0)
+_CLAMP_RED = (1.0, 0.25, 0.2, 1.0)
+
+
+def trilinear_of(frame, record, sample_number):
+    """``(breakdown, n)``: the trilinear interpolation of sample ``n`` (1-based, clamped to
+    the ray's samples) of ``record``, a ray of ``frame``; None for a ray without samples."""
+    if record is None or not len(record):
+        return None
+    n = max(1, min(int(sample_number), len(record)))
+    return rc.sample_breakdown(frame.volume, record, n - 1), n
+
+
+def trilinear_arrays(breakdown, tf, volume):
+    """The Trilinear Cell's points and lines for a :class:`raycast_core.TrilinearBreakdown`.
+
+    Returns a dict: ``positions`` (V, 3), ``edges`` (E, 2), and per point ``color`` (V, 4;
+    spheres in their density's transfer-function colour, opaque), ``sphere_radius`` (0: no
+    sphere, a line's end), ``radius`` (the tube radius of its lines) and ``part``
+    (:data:`TRILINEAR_PARTS`). Sizes follow the voxel: spheres 0.07-0.12 of its side.
+    """
+    b = breakdown
+    m = volume.index_to_world()[:3, :3]
+    voxel = float(np.linalg.norm(m, axis=0).min())   # the shortest voxel side in world
+    spheres = np.concatenate([b.voxel_positions, b.x_lerp_positions, b.y_lerp_positions,
+                              b.interpolation_position[None, :]])
+    dens = np.concatenate([b.densities, b.x_lerps, b.y_lerps, [b.density]]).astype(np.float32)
+    color = tf(np.clip(dens, 0.0, 1.0)).astype(np.float32)
+    color[:, 3] = 1.0
+    part = np.repeat([0, 1, 2, 3], [8, 4, 2, 1])
+    sphere_radius = np.repeat(np.float32([0.12, 0.07, 0.07, 0.1]) * voxel, [8, 4, 2, 1])
+    v = b.voxel_positions
+    lines, kinds = [], []
+    # the cell's 12 edges: along x (the first lerps) in yellow, along y and z in grey
+    for a, c in ((0, 1), (2, 3), (4, 5), (6, 7)):
+        lines.append((v[a], v[c]))
+        kinds.append("lerp_line")
+    for a, c in ((0, 2), (1, 3), (4, 6), (5, 7), (0, 4), (1, 5), (2, 6), (3, 7)):
+        lines.append((v[a], v[c]))
+        kinds.append("cell_edge")
+    x, y = b.x_lerp_positions, b.y_lerp_positions
+    lines += [(x[0], x[1]), (x[2], x[3]), (y[0], y[1])]
+    kinds += ["lerp_line"] * 3
+    if b.clamped.any():
+        lines.append((b.position, b.interpolation_position))
+        kinds.append("clamp_line")
+    ends = np.array(lines, np.float64).reshape(-1, 3)
+    line_color = {"cell_edge": _EDGE_GREY, "lerp_line": _LERP_YELLOW, "clamp_line": _CLAMP_RED}
+    line_radius = {"cell_edge": 0.015, "lerp_line": 0.025, "clamp_line": 0.025}
+    k2 = np.repeat(kinds, 2)
+    n0 = len(spheres)
+    return {
+        "positions": np.concatenate([spheres, ends]),
+        "edges": n0 + np.arange(len(ends), dtype=np.int32).reshape(-1, 2),
+        "color": np.concatenate([color, np.array([line_color[k] for k in k2], np.float32)]),
+        "sphere_radius": np.concatenate([sphere_radius, np.zeros(len(ends), np.float32)]),
+        "radius": np.concatenate([np.zeros(n0, np.float32),
+                                  np.array([line_radius[k] * voxel for k in k2], np.float32)]),
+        "part": np.concatenate([part, [TRILINEAR_PARTS[k] for k in k2]]).astype(np.int32),
+    }

@@ -10,7 +10,7 @@ a clear error instead of garbage geometry. Attributes are written through
 import bpy
 import numpy as np
 
-__all__ = ["write_attribute", "read_attribute", "set_mesh_points", "set_mesh_grid",
+__all__ = ["write_attribute", "read_attribute", "set_mesh_points", "set_mesh_lines", "set_mesh_grid",
            "set_mesh_box", "resize_curves", "curves_supported", "can_remove_curves",
            "set_active_color"]
 
@@ -92,6 +92,30 @@ def set_mesh_points(mesh, positions):
         mesh.clear_geometry()
         if len(pos):
             mesh.vertices.add(len(pos))
+    write_attribute(mesh, "position", pos, "POINT", "FLOAT_VECTOR")
+    mesh.update()
+
+
+def set_mesh_lines(mesh, positions, edges):
+    """Make ``mesh`` vertices at ``positions`` (N, 3) joined by ``edges`` (E, 2) (vertex
+    indices); vertices in no edge stay loose. Rebuilt only when the topology changes."""
+    pos = np.asarray(positions, dtype=np.float32).reshape(-1, 3)
+    e = np.asarray(edges, dtype=np.int32).reshape(-1, 2)
+    if len(e) and (e.min() < 0 or e.max() >= len(pos)):
+        raise ValueError(f"edges of {mesh.name!r} must index its {len(pos)} vertices; "
+                         f"got indices {int(e.min())} to {int(e.max())}")
+    same = len(mesh.vertices) == len(pos) and len(mesh.edges) == len(e) and not len(mesh.polygons)
+    if same and len(e):
+        cur = np.empty(2 * len(e), np.int32)
+        mesh.edges.foreach_get("vertices", cur)
+        same = np.array_equal(cur, e.ravel())
+    if not same:
+        mesh.clear_geometry()
+        if len(pos):
+            mesh.vertices.add(len(pos))
+        if len(e):
+            mesh.edges.add(len(e))
+            mesh.edges.foreach_set("vertices", e.ravel())
     write_attribute(mesh, "position", pos, "POINT", "FLOAT_VECTOR")
     mesh.update()
 

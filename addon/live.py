@@ -20,6 +20,7 @@ from . import histogram_image
 from . import loader
 from . import preview_image
 from . import ramp_sync
+from . import ray_calc
 from . import raycast_core as rc
 from . import scene as sc
 from . import table
@@ -29,6 +30,7 @@ __all__ = ["update_scene", "setup_scene", "select_pixel", "selected_records", "f
            "cached_frame", "cached_selected_records", "core_inputs", "settings_changed",
            "dataset_changed", "selection_changed", "volume_toggled", "table_changed",
            "table_replaced", "use_volume_file", "apply_recommended_transfer_function",
+           "trilinear_changed", "selected_trilinear",
            "suspended", "is_suspended", "timing", "is_set_up", "register", "unregister"]
 
 _STATES = {}
@@ -176,6 +178,7 @@ def update_scene(scene, raise_errors=False):
                         "arrays": t_arrays - t_cast, "write": t_write - t_arrays,
                         "total": time.perf_counter() - t0,
                         "rays": len(frame.records), "samples": len(samples["positions"])}
+        _apply_trilinear(scene)
         try:
             volume_object.sync_volume(scene, props.show_volume, vol, tf)
         except ImportError:  # no OpenVDB bindings in this Blender
@@ -451,12 +454,45 @@ def _apply_selection(scene):
             props.ray_table_page = 0
         if props.selected_sub_ray:
             props.selected_sub_ray = 0
+    _apply_trilinear(scene)
     f = _state(scene).frame
     if f is not None:  # frame the selected pixel in the render preview
         try:
             preview_image.write_preview(scene, f)
         except (ValueError, RuntimeError, TypeError) as exc:
             print(f"Virtual Ray Caster: the render preview could not be written: {exc}")
+
+
+def trilinear_changed(scene):
+    if _suspend:
+        return
+    _apply_trilinear(scene)
+
+
+def selected_trilinear(scene):
+    """``(breakdown, n)`` of the chosen sample of the selected ray in the last cast (see
+    :func:`.compute.trilinear_of`), or None (no selection, a miss): never casts."""
+    props = scene.raycast
+    f = _state(scene).frame
+    rec = ray_calc.record_of_selection(cached_selected_records(scene), props.selected_sub_ray)
+    if f is None or rec is None:
+        return None
+    return compute.trilinear_of(f, rec, props.trilinear_sample)
+
+
+def _apply_trilinear(scene):
+    """Draw the Trilinear Cell of the chosen sample, or empty it (off, nothing selected)."""
+    props = scene.raycast
+    ob = sc.find_object(scene, "trilinear")
+    got = selected_trilinear(scene) if props.show_trilinear and is_set_up(scene) else None
+    if got is None:
+        if ob is not None:
+            sc.write_trilinear(ob, None)
+        return
+    f = _state(scene).frame
+    if ob is None:
+        ob = sc.ensure_trilinear_object(scene)
+    sc.write_trilinear(ob, compute.trilinear_arrays(got[0], f.tf, f.volume))
 
 
 def select_pixel(scene, row, col):

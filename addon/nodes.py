@@ -16,7 +16,8 @@ and samples show their colours in Solid mode too.
 import bpy
 import numpy as np
 
-__all__ = ["ensure_rays_group", "ensure_samples_group", "ensure_material", "find_by_role",
+__all__ = ["ensure_rays_group", "ensure_samples_group", "ensure_trilinear_group",
+           "ensure_material", "find_by_role",
            "NODES_VERSION", "set_color_ramp", "COLOR_ATTRIBUTE"]
 
 #: Bumped when a group's layout changes: groups of an older version are rebuilt in place.
@@ -256,6 +257,46 @@ def ensure_samples_group():
                                                    "Scale": scale})
     # the input points carry the active colour name through Realize Instances
     _realize_kept(t, colored, inst.outputs[0], gi, go)
+    return group
+
+
+def ensure_trilinear_group():
+    """The node group drawing the Trilinear Cell: spheres and tubes from one mesh.
+
+    Per-point attributes read: ``raycast_radius`` (a sphere's radius; 0 for the ends of
+    lines), ``radius`` (the tube radius of the point's edges), ``raycast_color``. The
+    mesh's edges become tubes, its points with a radius spheres. Extra input: ``Material``.
+    """
+    group, fresh = _new_group("trilinear", "Ray Casting Trilinear Cell")
+    if not fresh:
+        return group
+    _interface(group, [("Geometry", "NodeSocketGeometry", None),
+                       ("Material", "NodeSocketMaterial", None)])
+    t = _Tree(group)
+    gi = t.node("NodeGroupInput")
+    go = t.node("NodeGroupOutput")
+    mesh = gi.outputs["Geometry"]
+    ico = t.node("GeometryNodeMeshIcoSphere", {"Radius": 1.0, "Subdivisions": 2})
+    sphere = t.store(ico.outputs["Mesh"], "raycast_keep", True, "BOOLEAN")
+    radius = t.attribute("raycast_radius")
+    balls = t.node("GeometryNodeInstanceOnPoints", {
+        "Points": mesh, "Selection": t.compare("GREATER_THAN", radius, 0.0),
+        "Instance": sphere, "Scale": radius})
+    curve = t.node("GeometryNodeMeshToCurve", {"Mesh": mesh})
+    thick = t.node("GeometryNodeSetCurveRadius", {"Curve": curve.outputs[0],
+                                                  "Radius": t.attribute("radius")})
+    profile = t.node("GeometryNodeCurvePrimitiveCircle", {"Resolution": 8, "Radius": 1.0})
+    tube = t.node("GeometryNodeCurveToMesh", {"Curve": thick.outputs[0],
+                                              "Profile Curve": profile.outputs["Curve"]})
+    if any(s.identifier == "Scale" for s in tube.inputs):  # 4.2+: radius is no longer implicit
+        t.set(tube.inputs, "Scale", t.attribute("radius"))
+    tubes = t.node("GeometryNodeGeometryToInstance", {
+        "Geometry": t.store(tube.outputs[0], "raycast_keep", True, "BOOLEAN")})
+    both = t.node("GeometryNodeJoinGeometry")
+    t.link(balls.outputs[0], both.inputs[0])
+    t.link(tubes.outputs[0], both.inputs[0])
+    # the input mesh lends its active colour name through Realize Instances
+    _realize_kept(t, mesh, both.outputs[0], gi, go)
     return group
 
 

@@ -1,16 +1,20 @@
 """The "Ray Casting" tab of the 3D viewport's sidebar: the controls of the thesis's chapter 3.
 
 Panels, in order: Voxel Grid, Ray Casting, Transfer Function (with its Histogram and
-Color Ramp sub-panels), Render, Ray Calculation (Legend, Formulas, Table), Animation and
+Color Ramp sub-panels), Render, Ray Calculation (Legend, Formulas, Table, Trilinear
+Interpolation), Animation and
 Tutorial. draw() only reads: it never casts or writes data (the cached frame and volume
 are used; a Color Ramp edit seen while drawing is applied on a timer).
 """
 
 import os
+import textwrap
 
 import bpy
+import numpy as np
 
 from . import compute, icons, live, preview_image, ramp_sync, ray_calc, tutorial, volume_object
+from .raycast_core.trilinear import CORNER_OFFSETS
 from .ui_operators import PRESET_ITEMS
 
 __all__ = ["classes", "CATEGORY"]
@@ -441,7 +445,6 @@ class RAYCAST_PT_ray_calculation_formulas(_Panel, bpy.types.Panel):
         col = box.column(align=True)
         col.scale_y = 0.8
         col.label(text=f"{p.method.title()}:")
-        import textwrap
         try:
             settings = compute.settings_from_props(p)   # with the options' notes
         except ValueError:
@@ -535,6 +538,74 @@ class RAYCAST_PT_ray_calculation_table(_Panel, bpy.types.Panel):
             col.label(text="   C (r g b)" if header else f"   C {cells['C']}")
 
 
+class RAYCAST_PT_ray_calculation_trilinear(_Panel, bpy.types.Panel):
+    """How the chosen sample's density is interpolated from the 8 voxels around it"""
+
+    bl_idname = "RAYCAST_PT_ray_calculation_trilinear"
+    bl_label = "Trilinear Interpolation"
+    bl_parent_id = "RAYCAST_PT_ray_calculation"
+    bl_order = 4
+
+    def draw_header(self, context):
+        self.layout.prop(context.scene.raycast, "show_trilinear", text="")
+
+    def draw(self, context):
+        layout = self.layout
+        p = context.scene.raycast
+        _records, rec = _calc_record(context)
+        if rec is None:
+            layout.label(text="No ray selected")
+            return
+        if not len(rec):
+            layout.label(text="No samples: the ray misses the voxel grid")
+            return
+        row = layout.row(align=True)
+        row.prop(p, "trilinear_sample", text="Sample n")
+        row.label(text=f"of {len(rec)}")
+        got = live.selected_trilinear(context.scene)
+        if got is None:
+            return
+        b, n = got
+        room = max(16, _chars(context) - 3)
+        if n != p.trilinear_sample:
+            _labels(layout, f"The ray has {len(rec)} samples: showing sample {n}.", context,
+                    icon="INFO")
+        if rec.front_densities is not None:
+            _labels(layout, "Pre-integrated: each row's density is at its segment's back end.",
+                    context)
+        box = layout.box()
+        col = box.column(align=True)
+        col.scale_y = 0.8
+        lines = b.lines()
+        lerps = ("c0", "c1", "d = ")   # c00 ... c11, c0, c1 and d: the seven lerps
+        head = [ln for ln in lines[:6] if not ln.startswith(("d0", "d1") + lerps)]
+        for line in head:
+            for part in textwrap.wrap(line, room, subsequent_indent="   ") or [""]:
+                col.label(text=part)
+        # the 8 voxels: their density's colour, (i, j, k), density and weight
+        col = layout.column(align=True)
+        col.scale_y = 0.85
+        tf = live.cached_frame(context.scene).tf
+        colours = tf(np.clip(b.densities, 0.0, 1.0)) if tf is not None else None
+        for c, (off, vox) in enumerate(zip(CORNER_OFFSETS, b.voxels)):
+            name = "d" + "".join(str(int(v)) for v in off)
+            ijk = ", ".join(str(int(v)) for v in vox)
+            text = f"{name} ({ijk})  {b.densities[c]:.3f}   w {b.weights[c]:.3f}"
+            if colours is not None:
+                col.label(text=text, icon_value=icons.swatch(tuple(colours[c][:3]) + (1.0,)))
+            else:
+                col.label(text=text)
+        box = layout.box()
+        col = box.column(align=True)
+        col.scale_y = 0.8
+        for line in lines:
+            if line.startswith(lerps):
+                for part in textwrap.wrap(line, room, subsequent_indent="      ") or [""]:
+                    col.label(text=part)
+        col.label(text=f"= d{n} in the table")
+        layout.operator("raycast.zoom_to_cell", icon="ZOOM_SELECTED")
+
+
 # -- animation ------------------------------------------------------------------------------
 class RAYCAST_PT_animation(_Panel, bpy.types.Panel):
     """Drawing the samples as the rays travel through the grid"""
@@ -599,4 +670,5 @@ classes = (RAYCAST_MT_local_volumes, RAYCAST_MT_tf_presets, RAYCAST_UL_transfer_
            RAYCAST_PT_transfer_function_histogram, RAYCAST_PT_transfer_function_ramp,
            RAYCAST_PT_render, RAYCAST_PT_ray_calculation, RAYCAST_PT_ray_calculation_legend,
            RAYCAST_PT_ray_calculation_formulas, RAYCAST_PT_ray_calculation_table,
+           RAYCAST_PT_ray_calculation_trilinear,
            RAYCAST_PT_animation, RAYCAST_PT_tutorial)

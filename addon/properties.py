@@ -75,6 +75,10 @@ def _selection_changed(self, context):
     live.selection_changed(self.id_data)
 
 
+def _trilinear_changed(self, context):
+    live.trilinear_changed(self.id_data)
+
+
 def _row_changed(self, context):
     # the Color Ramp editor shows the same rows; then recast
     live.table_changed(self.id_data)
@@ -271,7 +275,14 @@ class RayCastingSettings(bpy.types.PropertyGroup):
         name="Last Error", description="Why the last update failed (empty when it worked)")
     selected_sub_ray: IntProperty(
         name="Sub-Ray", description="Which of the selected pixel's supersampling rays the "
-        "ray calculation shows", min=0, max=15, default=0)
+        "ray calculation shows", min=0, max=15, default=0, update=_trilinear_changed)
+    show_trilinear: BoolProperty(
+        name="Show Trilinear Cell", description="Draw in the viewport how the chosen sample "
+        "of the selected ray gets its density: the 8 voxels around it and the 7 linear "
+        "interpolations between them", default=False, update=_trilinear_changed)
+    trilinear_sample: IntProperty(
+        name="Sample", description="Which sample of the selected ray (n in the table) the "
+        "trilinear interpolation shows", min=1, default=1, update=_trilinear_changed)
 
     # -- render image
     render_width: IntProperty(

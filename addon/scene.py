@@ -2,7 +2,7 @@
 
 Objects live in the collection "Ray Casting" and carry the custom property
 ``raycast_role`` (``grid``, ``camera``, ``screen``, ``rays``, ``samples``,
-``volume``); there is one object per role, never one per ray or sample.
+``volume``, ``trilinear``); there is one object per role, never one per ray or sample.
 Materials and node groups carry a role too, so running the set-up again reuses
 them instead of making ``.001`` copies.
 
@@ -23,14 +23,15 @@ from . import nodes
 
 __all__ = ["COLLECTION_NAME", "ROLES", "find_object", "find_collection", "setup_objects",
            "write_grid", "write_rays", "write_samples", "write_screen", "set_modifier_inputs",
-           "modifier", "COLORS_KEY", "colors_outdated"]
+           "modifier", "COLORS_KEY", "colors_outdated", "ensure_trilinear_object",
+           "write_trilinear"]
 
 COLLECTION_NAME = "Ray Casting"
 #: Custom property on the rays', samples' and screen's data: how their colours were written.
 #: Files saved before colours were linearised lack it (their colours are the raw values).
 COLORS_KEY = "raycast_colors"
 _LINEAR = "linear"
-ROLES = ("grid", "camera", "screen", "rays", "samples", "volume")
+ROLES = ("grid", "camera", "screen", "rays", "samples", "volume", "trilinear")
 MODIFIER_NAME = "Ray Casting"
 
 
@@ -266,5 +267,37 @@ def write_screen(ob, corners, pixel_colors, rows, cols):
     corner = np.repeat(linear, 4, axis=0)
     geo.write_attribute(mesh, SCREEN_CORNER_COLOR, corner, "CORNER", "FLOAT_COLOR")
     geo.set_active_color(mesh, SCREEN_CORNER_COLOR)
+    _mark_linear(mesh)
+    mesh.update()
+
+
+def ensure_trilinear_object(scene):
+    """The Trilinear Cell object (made on first use, in the "Ray Casting" collection)."""
+    ob = find_object(scene, "trilinear")
+    if ob is None:
+        mesh = bpy.data.meshes.new("Trilinear Cell")
+        mesh.materials.append(nodes.ensure_material("samples"))
+        ob = _new_object(_ensure_collection(scene), "Trilinear Cell", mesh, "trilinear")
+        ob.hide_select = True   # clicks go through it to the rays and the grid box
+    _ensure_modifier(ob, nodes.ensure_trilinear_group())
+    set_modifier_inputs(ob, {"Material": nodes.ensure_material("samples")})
+    return ob
+
+
+def write_trilinear(ob, arrays):
+    """Rewrite the Trilinear Cell from :func:`.compute.trilinear_arrays` (None: empty)."""
+    mesh = ob.data
+    if arrays is None:
+        if len(mesh.vertices):
+            mesh.clear_geometry()
+            mesh.update()
+        return
+    geo.set_mesh_lines(mesh, arrays["positions"], arrays["edges"])
+    geo.write_attribute(mesh, nodes.COLOR_ATTRIBUTE, colors.rgba_to_linear(arrays["color"]),
+                        "POINT", "FLOAT_COLOR")
+    geo.set_active_color(mesh, nodes.COLOR_ATTRIBUTE)
+    geo.write_attribute(mesh, "raycast_radius", arrays["sphere_radius"], "POINT", "FLOAT")
+    geo.write_attribute(mesh, "radius", arrays["radius"], "POINT", "FLOAT")
+    geo.write_attribute(mesh, "raycast_part", arrays["part"], "POINT", "INT")
     _mark_linear(mesh)
     mesh.update()

@@ -180,7 +180,9 @@ STEPS = (
          "sample sits in the middle of each. A sample rarely falls on a voxel's centre, so "
          "its density is trilinearly interpolated from the 8 voxels around it (at the border "
          "the edge voxels are used; nothing is extrapolated). The spheres on the rays are "
-         "the samples, in their transfer function colour.",
+         "the samples, in their transfer function colour. Ray Calculation > Trilinear "
+         "Interpolation shows the 8 voxels and the 7 linear interpolations of any sample of "
+         "the selected ray, and draws them in the viewport (Zoom to Cell).",
          "Turn on Animate Rays (Animation panel) and press Play to watch the samples being "
          "taken.", _animating),
     Step("Sample Distance",

@@ -12,6 +12,7 @@ import os
 import time
 
 import bpy
+import numpy as np
 from bpy.props import (EnumProperty, FloatProperty, FloatVectorProperty,
                        IntVectorProperty, StringProperty)
 
@@ -20,6 +21,7 @@ from . import raycast_core as rc
 from .properties import DTYPES
 
 __all__ = ["classes", "is_raw", "register_keymaps", "unregister_keymaps", "fly_to_camera",
+           "zoom_to_cell",
            "show_image_in_editor", "render_to_image", "prepare_render", "finish_render",
            "selected_record", "animation_period", "PRESET_ITEMS"]
 
@@ -748,6 +750,43 @@ class RAYCAST_OT_fly_to_camera(bpy.types.Operator):
         return {"FINISHED"}
 
 
+def zoom_to_cell(region_3d, breakdown):
+    """Centre a 3D view (its ``region_3d``) on a sample's trilinear cell, close enough to
+    see its 8 voxels (the view leaves the camera, if it looked through one)."""
+    v = np.asarray(breakdown.voxel_positions, np.float64)
+    centre = v.mean(axis=0)
+    size = max(float(np.linalg.norm(v.max(axis=0) - v.min(axis=0))), 1e-4)
+    if region_3d.view_perspective == "CAMERA":
+        region_3d.view_perspective = "PERSP"
+    region_3d.view_location = tuple(centre)
+    region_3d.view_distance = 4.0 * size
+    return centre
+
+
+class RAYCAST_OT_zoom_to_cell(bpy.types.Operator):
+    """Zoom the 3D viewport to the chosen sample's trilinear cell and draw the cell"""
+
+    bl_idname = "raycast.zoom_to_cell"
+    bl_label = "Zoom to Cell"
+    bl_options = {"REGISTER"}
+
+    def execute(self, context):
+        got = live.selected_trilinear(context.scene)
+        if got is None:
+            self.report({"ERROR"}, "select a pixel whose ray takes samples first")
+            return {"CANCELLED"}
+        window, area = _view3d_area(context)
+        if area is None:
+            self.report({"ERROR"}, "no 3D viewport to zoom")
+            return {"CANCELLED"}
+        props = context.scene.raycast
+        if not props.show_trilinear:
+            props.show_trilinear = True
+        zoom_to_cell(area.spaces.active.region_3d, got[0])
+        area.tag_redraw()
+        return {"FINISHED"}
+
+
 # -- ray calculation ------------------------------------------------------------------------
 def selected_record(scene):
     """The RayRecord the Ray Calculation panel shows (selected pixel and sub-ray), or None."""
@@ -906,7 +945,8 @@ classes = (RAYCAST_OT_open_volume, RAYCAST_OT_cancel_job, RAYCAST_OT_tf_add_row,
            RAYCAST_OT_tf_remove_row, RAYCAST_OT_tf_move_row, RAYCAST_OT_tf_preset,
            RAYCAST_OT_tf_suggest, RAYCAST_OT_tf_save, RAYCAST_OT_tf_load, RAYCAST_OT_tf_sort,
            RAYCAST_OT_tf_show_ramp, RAYCAST_OT_pick_pixel, RAYCAST_OT_render_image,
-           RAYCAST_OT_open_image, RAYCAST_OT_fly_to_camera, RAYCAST_OT_ray_table_page,
+           RAYCAST_OT_open_image, RAYCAST_OT_fly_to_camera, RAYCAST_OT_zoom_to_cell,
+           RAYCAST_OT_ray_table_page,
            RAYCAST_OT_ray_table_copy, RAYCAST_OT_ray_table_save_csv, RAYCAST_OT_animation_play,
            RAYCAST_OT_animation_stop)
 
