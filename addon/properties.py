@@ -45,7 +45,8 @@ DATASETS = _dataset_items()
 _METHODS = [
     ("accumulate", "Accumulate", "Composite every sample front to back: "
      "C_n = C_(n-1) + (1 - O_(n-1)) o_n c_n, O_n = O_(n-1) + (1 - O_(n-1)) o_n"),
-    ("average", "Average", "The transfer function of the mean density of the samples so far"),
+    ("average", "Average", "The transfer function of the mean density of the samples so far "
+     "(each weighted by the length it stands for: only a ray's shorter last one differs)"),
     ("maximum", "Maximum", "The transfer function of the largest density so far"),
     ("first", "First", "The transfer function of the density matching value, at the first "
      "sample that reaches it"),

@@ -1,5 +1,6 @@
-"""The tutorial: the thesis's 16 steps, written for this add-on, and one on the accuracy
-options the thesis did not have, with Back and Next.
+"""The tutorial: 16 steps through the thesis's ray casting level (its sections 2.3 and 3),
+written for this add-on, and one on the accuracy options the thesis did not have, with Back
+and Next.
 
 Each :class:`Step` has a title, its text, and optionally a task with a completion
 rule: a plain function ``rule(scene, base) -> bool`` of the scene's state and of
@@ -8,9 +9,10 @@ rule: a plain function ``rule(scene, base) -> bool`` of the scene's state and of
 is remembered (one bit per step in ``scene.raycast.tutorial_done``) by
 :func:`update_progress`, which a timer runs in the GUI and Next runs too.
 
-Where the thesis's text was wrong (the accumulate formula without o_n, the opacity
-cutoff applying to 'first', samples spaced L / (n - 1), ...) the text says what the
-add-on does.
+Where the thesis's formulas were wrong (accumulate without o_n, the sample reaching the
+cutoff dropped, the opacity cutoff applying to 'first') or only its Unity code was (samples
+spaced L / (n - 1), average divided by n - 1, maximum compared with the previous sample),
+the text says what the add-on does, and which of the two it differs from.
 """
 
 import json
@@ -190,7 +192,9 @@ STEPS = (
          "0.5; between 0.1 and 0.4 the samples are easy to see. Slide it down carefully: "
          "small values take many samples and can make Blender slow (the panel warns when "
          "there are many). With Opacity Correction on, sample opacities are scaled to the "
-         "distance, so the image stays the same while the number of samples changes.",
+         "distance, so the image stays nearly the same while the number of samples changes "
+         "(it converges as the distance shrinks; without the correction it gets brighter "
+         "and more opaque).",
          "Change the Distance Between Samples.", _changed("sample_distance")),
     Step("Colour Lookup Table 1",
          "The transfer function is a colour lookup table: rows of a density and an RGBA "
@@ -206,7 +210,7 @@ STEPS = (
          "of each density: the top one all of them, the bottom one ignores densities under "
          "0.07, where the empty space around an object hides the interesting peaks. The "
          "orange lines are the table's rows. Suggest from Histogram puts a row on each main "
-         "peak, the Color Ramp is the same table as a graph, Presets hold the thesis's "
+         "peak, the Color Ramp is the same table as a graph, Presets hold the Unity level's "
          "tables, and tables can be saved and loaded as JSON.",
          "Add a row, or let Suggest from Histogram make a table.", _table_grew_or_changed),
     Step("Compositing Methods",
@@ -228,20 +232,22 @@ STEPS = (
          "With Accumulate, turn on Early Ray Termination.", _accumulate_ert),
     Step("Average",
          "C_n, O_n = f(mean of d_1 ... d_n): the colour of the mean density of all samples "
-         "so far (divided by n, not n - 1; each sample counts for the length it stands for, "
-         "which only matters for a ray's shorter last piece). The colour is premultiplied: "
+         "so far (divided by n; the Unity code divided by n - 1). Each sample counts for the "
+         "length it stands for, which only changes a ray's shorter last piece. The colour is premultiplied: "
          "C = f.rgb x f.a and O = f.a. Average looks like an X-ray picture.",
          "Set the Compositing Method to Average.", _method("average")),
     Step("Maximum",
          "C_n, O_n = f(max(d_1 ... d_n)): the colour of the highest density met so far, "
-         "compared with every earlier sample, not only the previous one (maximum intensity "
-         "projection). Premultiplied like Average. It shows the densest parts, such as "
+         "compared with every earlier sample (the Unity code compared only with the previous "
+         "one): maximum intensity projection. Premultiplied like Average. It shows the densest parts, such as "
          "bones or the engine's metal.",
          "Set the Compositing Method to Maximum.", _method("maximum")),
     Step("First",
          "C_n, O_n = f(Y) from the first sample whose density reaches the Density Matching "
-         "Value Y, or where the density crosses Y between two samples (so thin shells are "
-         "not missed); before that, and for rays that never reach Y, f(0). T is true from "
+         "Value Y (the thesis asks for d_n = Y, which samples rarely hit exactly; the Unity "
+         "code rounded to two decimals), placed between that sample and the one before with "
+         "Hit Refinement; before that, and for rays that never reach Y, f(0). A shell "
+         "thinner than the sample distance can still fall between two samples. T is true from "
          "that sample on. First shows the surface where the density equals Y, like an "
          "iso-surface; the opacity cutoff plays no part in it.",
          "Set the method to First and change the Density Matching Value.", _first_with_new_y),

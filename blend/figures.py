@@ -5,7 +5,9 @@
 
 Figures (numbers as in van der Wal's thesis): 4 the datasets with their
 recommended tables; 11 the four compositing methods; 12 the smallest against
-the largest sample distance; 13 density matching values 0.35 and 0.43; 14
+the largest sample distance; 13 two density matching values (the thesis's Hazelnut 0.35
+and 0.43; the real Engine 0.3 and 0.6, the phantom 150/255 and 220/255, where its table
+shows the surfaces); 14
 opacity cutoff 1, 0.85, 0.7 and 0.45; 15 show opacity with the thesis's Table 1
 (green-clear) table; 16 early ray termination off and on; and the ray
 calculation table of one pixel. Where the real Bucky and Engine volumes are at
@@ -58,14 +60,18 @@ def figures(main_dataset=None):
     out = [("fig04", "The voxel grids with their recommended tables (accumulate, 0.1)", None,
             [(name, {"dataset": name, "method": "accumulate", "sample_distance": 0.1})
              for name in datasets])]
+    # the thesis's Y values (Hazelnut 0.35 and 0.43) map to clear or faint colours in these
+    # grids' tables, where first's f(Y) is as faint: Y where each grid's table shows a surface
+    y11, y13 = {"engine": (0.43, (0.3, 0.6)),
+                "ct_phantom": (220 / 255, (150 / 255, 220 / 255))}.get(engine, (0.43, (0.35, 0.43)))
     out.append(("fig11", "Compositing methods", engine,
-                [(m, {**base, "method": m, "density_matching_value": 0.43})
+                [(m, {**base, "method": m, "density_matching_value": y11})
                  for m in rc.METHODS]))
     out.append(("fig12", "Smallest against largest sample distance", engine,
                 [(f"sample distance {d}", {**base, "sample_distance": d}) for d in (0.005, 0.5)]))
     out.append(("fig13", "Density matching value (first)", engine,
                 [(f"density matching {y}", {**base, "method": "first",
-                                            "density_matching_value": y}) for y in (0.35, 0.43)]))
+                                            "density_matching_value": y}) for y in y13]))
     out.append(("fig14", "Opacity cutoff (accumulate)", engine,
                 [(f"opacity cutoff {x}", {**base, "opacity_cutoff": x, "sample_distance": 0.02,
                                           "early_ray_termination": True})

@@ -12,7 +12,7 @@ from .camera import Camera
 from .settings import METHODS, Settings
 from .transfer import TransferFunction, histogram
 
-#: The default view, like the thesis's: the camera in front of the grid, 45 degrees.
+#: The default view (the add-on's too): the camera in front of the grid, 45 degrees.
 DEFAULT_CAMERA_POSITION = (0.8, -3.6, 1.2)
 DEFAULT_CAMERA_TARGET = (0.0, 0.0, 0.0)
 DEFAULT_FOV = 45.0
@@ -284,8 +284,9 @@ def cmd_demo(args):
         vol = datasets.load(name)
         tf = TransferFunction(datasets.recommended_transfer_function(name))
         for method in METHODS:
+            y = datasets.recommended_matching_value(name)
             s = Settings(method=method, sample_distance=args.sample_distance,
-                         density_matching_value=0.3)
+                         density_matching_value=y)
             t0 = time.perf_counter()
             img = render(vol, tf, cam, s)
             path = write_png(os.path.join(out, f"{name}_{method}.png"), img)

@@ -475,7 +475,8 @@ def finish_record(d, rec, term, settings):
 #: The legend of the ray calculation window (the thesis's Figure 10a).
 LEGEND = (
     ("d", "density of the sample"),
-    ("c & o", "colour and opacity of the sample, from the transfer function"),
+    ("c & o", "colour and opacity of the sample, from the transfer function (accumulate "
+              "with opacity correction: o corrected for the sample distance)"),
     ("C", "composited colour"),
     ("O", "composited opacity"),
     ("T", "termination: when true, later samples no longer change C and O"),

@@ -25,6 +25,7 @@ import numpy as np
 from .volume import Volume
 
 __all__ = ["names", "load", "recommended_transfer_function", "recommended", "PRESETS",
+           "recommended_matching_value",
            "buckyball", "buckyball_atoms", "marschner_lobb", "marschner_lobb_density",
            "shells", "shells_density", "ct_phantom", "local_volumes", "LocalVolume",
            "voxel_centres", "SHELL_RADII", "SHELL_HALF_WIDTH", "SHELL_PEAKS",
@@ -37,7 +38,8 @@ def _table(*rows):
     return tuple((float(d), tuple(float(c) for c in rgba)) for d, rgba in rows)
 
 
-#: The thesis's transfer-function tables, exactly: name -> rows ``(density, (r, g, b, a))``.
+#: The Unity level's transfer-function tables (its code's recommended tables; the thesis
+#: prints only the green-clear Engine table, its Table 1): name -> rows ``(density, (r, g, b, a))``.
 PRESETS = MappingProxyType({
     "Bucky": _table((0.0, (0, 0, 0, 0)), (1.0, (1, 1, 1, 0.3))),
     "Bunny": _table((0.0, _CLEAR), (0.568, (0, 1, 0, 0.3)), (1.0, _CLEAR)),
@@ -466,6 +468,21 @@ _RECOMMENDED = {
                          (1.0, (1.0, 1.0, 1.0, 0.9))),
 }
 _GENERIC = _table((0.0, _CLEAR), (0.2, _CLEAR), (1.0, (1.0, 1.0, 1.0, 0.5)))
+
+# first shows f(Y) premultiplied: Y where the recommended table is visible and rays reach it
+# (below a peak: a shell peaking at 0.75 is sampled a little under it)
+_MATCHING = {"buckyball": 0.5, "bucky": 0.5, "marschner_lobb": 0.5, "shells": 0.7,
+             "ct_phantom": 220 / 255, "engine": 0.6}
+
+
+def recommended_matching_value(name):
+    """A density matching value for *first* that shows a dataset under its recommended table
+    (its table's colour there, on a surface most rays reach); 0.5 for other names.
+
+    >>> recommended_matching_value("marschner_lobb")
+    0.5
+    """
+    return float(_MATCHING.get(_key(name), 0.5))
 
 
 def _key(name):

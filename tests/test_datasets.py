@@ -8,6 +8,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+import raycast_core as rc
 from raycast_core import datasets as ds
 
 DATA = Path(__file__).resolve().parents[1].parent / "shared" / "data"
@@ -288,3 +289,22 @@ def test_recommended_returns_a_transfer_function():
     tf = ds.recommended("shells")
     assert isinstance(tf, TransferFunction)
     assert tf.rows == ds.recommended_transfer_function("shells")
+
+
+@pytest.mark.parametrize("name", ["buckyball", "marschner_lobb", "shells", "ct_phantom"])
+def test_recommended_matching_value_shows_a_surface_under_the_recommended_table(name):
+    # first paints f(Y) premultiplied: the value must be visible in the table, and reached
+    vol = rc.datasets.load(name)
+    tf = rc.TransferFunction(rc.datasets.recommended_transfer_function(name))
+    y = rc.datasets.recommended_matching_value(name)
+    assert tf.premultiplied(np.float32([y]))[0, 3] >= 0.1
+    from raycast_core.cli import DEFAULT_CAMERA_POSITION, DEFAULT_CAMERA_TARGET, DEFAULT_FOV
+    cam = rc.Camera.look_at(DEFAULT_CAMERA_POSITION, DEFAULT_CAMERA_TARGET, fov=DEFAULT_FOV,
+                            width=32, height=32)
+    img = rc.render(vol, tf, cam, rc.Settings(method="first", sample_distance=0.01,
+                                              density_matching_value=y))
+    assert (img[..., 3] > 0).mean() >= 0.05
+
+
+def test_recommended_matching_value_is_one_half_for_other_names():
+    assert rc.datasets.recommended_matching_value("my_scan") == 0.5

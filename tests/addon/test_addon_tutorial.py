@@ -32,12 +32,17 @@ def test_the_thesis_steps_in_order_then_accuracy_options(tut):
     assert [s.title for s in tut.STEPS] == TITLES
     for s in tut.STEPS:
         assert len(s.text) > 150 and (s.rule is None) == (not s.task)
-    # where the thesis was wrong, the text says what the add-on does
+    # where the thesis's formulas or only its Unity code were wrong, the text says what the
+    # add-on does and which of the two it differs from
     acc = tut.STEPS[9].text
     assert "(1 - O_(n-1)) o_n c_n" in acc and "still counts" in acc
-    assert "not n - 1" in tut.STEPS[10].text
-    assert "every earlier sample" in tut.STEPS[11].text
-    assert "crosses Y" in tut.STEPS[12].text and "cutoff plays no part" in tut.STEPS[12].text
+    assert "the thesis left out the o_n" in acc
+    assert "divided by n; the Unity code divided by n - 1" in tut.STEPS[10].text
+    assert "every earlier sample (the Unity code compared only" in tut.STEPS[11].text
+    first = tut.STEPS[12].text
+    assert "the thesis asks for d_n = Y" in first and "Hit Refinement" in first
+    assert "thinner than the sample distance can still fall between" in first
+    assert "cutoff plays no part" in first
 
 
 def test_next_and_back(ext, tut, scene):
