@@ -398,8 +398,9 @@ _CLAMP_RED = (1.0, 0.25, 0.2, 1.0)
 
 def trilinear_of(frame, record, sample_number):
     """``(breakdown, n)``: the trilinear interpolation of sample ``n`` (1-based, clamped to
-    the ray's samples) of ``record``, a ray of ``frame``; None for a ray without samples."""
-    if record is None or not len(record):
+    the ray's samples) of ``record``, a ray of ``frame``; None for a ray without samples or
+    no sample chosen (n = 0)."""
+    if record is None or not len(record) or int(sample_number) < 1:
         return None
     n = max(1, min(int(sample_number), len(record)))
     return rc.sample_breakdown(frame.volume, record, n - 1), n

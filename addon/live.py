@@ -30,7 +30,7 @@ __all__ = ["update_scene", "setup_scene", "select_pixel", "selected_records", "f
            "cached_frame", "cached_selected_records", "core_inputs", "settings_changed",
            "dataset_changed", "selection_changed", "volume_toggled", "table_changed",
            "table_replaced", "use_volume_file", "apply_recommended_transfer_function",
-           "trilinear_changed", "selected_trilinear",
+           "trilinear_changed", "selected_trilinear", "sample_selected", "highlighted_sample",
            "suspended", "is_suspended", "timing", "is_set_up", "register", "unregister"]
 
 _STATES = {}
@@ -469,6 +469,13 @@ def trilinear_changed(scene):
     _apply_trilinear(scene)
 
 
+def sample_selected(scene):
+    """The selected sample changed: highlight it and redraw its trilinear cell."""
+    if _suspend:
+        return
+    _apply_trilinear(scene)
+
+
 def selected_trilinear(scene):
     """``(breakdown, n)`` of the chosen sample of the selected ray in the last cast (see
     :func:`.compute.trilinear_of`), or None (no selection, a miss): never casts."""
@@ -477,12 +484,36 @@ def selected_trilinear(scene):
     rec = ray_calc.record_of_selection(cached_selected_records(scene), props.selected_sub_ray)
     if f is None or rec is None:
         return None
-    return compute.trilinear_of(f, rec, props.trilinear_sample)
+    return compute.trilinear_of(f, rec, props.selected_sample)
+
+
+def highlighted_sample(scene):
+    """``(drawn ray, sample index)`` of the selected sample (0-based, as the samples object's
+    ``raycast_ray`` and ``raycast_index``), or ``(-1, -1)``: never casts."""
+    props = scene.raycast
+    f = _state(scene).frame
+    if f is None or props.selected_sample < 1 or _selected_index(props) < 0:
+        return -1, -1
+    if (f.width, f.height) != (props.screen_width, props.screen_height):
+        return -1, -1
+    rays = np.flatnonzero(f.pixel == props.selected_row * f.width + props.selected_col)
+    if not rays.size:
+        return -1, -1
+    ray = int(rays[max(0, min(props.selected_sub_ray, rays.size - 1))])
+    n = len(f.records[ray])
+    if not n:
+        return -1, -1
+    return ray, min(props.selected_sample, n) - 1
 
 
 def _apply_trilinear(scene):
-    """Draw the Trilinear Cell of the chosen sample, or empty it (off, nothing selected)."""
+    """Highlight the selected sample and draw its Trilinear Cell (or empty the cell: off,
+    nothing selected)."""
     props = scene.raycast
+    samples = sc.find_object(scene, "samples")
+    if samples is not None:
+        ray, index = highlighted_sample(scene)
+        sc.set_modifier_inputs(samples, {"Selected Ray": ray, "Selected Sample": index})
     ob = sc.find_object(scene, "trilinear")
     got = selected_trilinear(scene) if props.show_trilinear and is_set_up(scene) else None
     if got is None:

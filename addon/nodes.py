@@ -21,10 +21,12 @@ __all__ = ["ensure_rays_group", "ensure_samples_group", "ensure_trilinear_group"
            "NODES_VERSION", "set_color_ramp", "COLOR_ATTRIBUTE"]
 
 #: Bumped when a group's layout changes: groups of an older version are rebuilt in place.
-NODES_VERSION = 1
+NODES_VERSION = 2
 COLOR_ATTRIBUTE = "raycast_color"
 _DIM_COLOR = (0.25, 0.25, 0.25, 0.1)
 _DIM_FACTOR = 0.8
+#: The selected sample's sphere is this much larger than its ray's others.
+SELECTED_SAMPLE_SCALE = 1.8
 
 
 def find_by_role(collection, role):
@@ -233,14 +235,17 @@ def ensure_samples_group():
     """The node group drawing the samples: one sphere per point, shown once reached.
 
     Per-point attributes read: ``raycast_start`` (seconds), ``raycast_radius``,
-    ``raycast_pixel``, ``raycast_color``. Extra inputs: ``Subdivisions`` of the
-    spheres and ``Material``.
+    ``raycast_pixel``, ``raycast_ray``, ``raycast_index``, ``raycast_color``. Extra inputs:
+    ``Subdivisions`` of the spheres, ``Material``, and ``Selected Ray`` and ``Selected
+    Sample`` (0-based; -1: none), whose sphere is drawn larger.
     """
     group, fresh = _new_group("samples", "Ray Casting Samples")
     if not fresh:
         return group
     _interface(group, _COMMON + [("Subdivisions", "NodeSocketInt", 2),
-                                 ("Material", "NodeSocketMaterial", None)])
+                                 ("Material", "NodeSocketMaterial", None),
+                                 ("Selected Ray", "NodeSocketInt", -1),
+                                 ("Selected Sample", "NodeSocketInt", -1)])
     t = _Tree(group)
     gi = t.node("NodeGroupInput")
     go = t.node("NodeGroupOutput")
@@ -251,8 +256,13 @@ def ensure_samples_group():
     ico = t.node("GeometryNodeMeshIcoSphere", {"Radius": 1.0,
                                                "Subdivisions": gi.outputs["Subdivisions"]})
     sphere = t.store(ico.outputs["Mesh"], "raycast_keep", True, "BOOLEAN")
+    chosen = t.boolean("AND", t.compare("EQUAL", t.attribute("raycast_ray", "INT"),
+                                        gi.outputs["Selected Ray"], "INT"),
+                       t.compare("EQUAL", t.attribute("raycast_index", "INT"),
+                                 gi.outputs["Selected Sample"], "INT"))
     scale = t.math("MULTIPLY", t.attribute("raycast_radius"),
-                   t.math("MULTIPLY_ADD", selected, 0.5, 1.0))
+                   t.math("MULTIPLY", t.math("MULTIPLY_ADD", selected, 0.5, 1.0),
+                          t.math("MULTIPLY_ADD", chosen, SELECTED_SAMPLE_SCALE - 1.0, 1.0)))
     inst = t.node("GeometryNodeInstanceOnPoints", {"Points": colored, "Instance": sphere,
                                                    "Scale": scale})
     # the input points carry the active colour name through Realize Instances

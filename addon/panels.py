@@ -455,6 +455,14 @@ class RAYCAST_PT_ray_calculation_formulas(_Panel, bpy.types.Panel):
                 col.label(text=part)
 
 
+def _sample_button(layout, n, chosen):
+    """A table row's n: a radio button selecting that sample (highlighted in the viewport,
+    broken down under Trilinear Interpolation); clicking the selected one clears it."""
+    op = layout.operator("raycast.select_sample", text=n, emboss=False,
+                         icon="RADIOBUT_ON" if chosen else "RADIOBUT_OFF")
+    op.n = int(n)
+
+
 class RAYCAST_PT_ray_calculation_table(_Panel, bpy.types.Panel):
     bl_idname = "RAYCAST_PT_ray_calculation_table"
     bl_label = "Table"
@@ -482,7 +490,8 @@ class RAYCAST_PT_ray_calculation_table(_Panel, bpy.types.Panel):
                 r.alert = True
                 r.label(text=f"--- {cells['label']} ---", icon="CANCEL")
                 continue
-            self._row(col, wide, cells=cells, raw=row, room=room)
+            self._row(col, wide, cells=cells, raw=row, room=room,
+                      chosen=row["n"] == p.selected_sample)
         if not rows:
             col.label(text="No samples: the ray misses the voxel grid")
         row = layout.row(align=True)
@@ -498,11 +507,14 @@ class RAYCAST_PT_ray_calculation_table(_Panel, bpy.types.Panel):
                      icon="FILE_TICK").filepath = ""
 
     @staticmethod
-    def _row(col, wide, header=False, cells=None, raw=None, room=40):
+    def _row(col, wide, header=False, cells=None, raw=None, room=40, chosen=False):
         if wide:  # n | d | c & o | C | O on one line
-            split = col.split(factor=0.07)
-            split.label(text="n" if header else cells["n"])
-            split = split.split(factor=0.14)
+            split = col.split(factor=0.1)
+            if header:
+                split.label(text="n")
+            else:
+                _sample_button(split, cells["n"], chosen)
+            split = split.split(factor=0.13)
             split.label(text="d" if header else cells["d"])
             split = split.split(factor=0.5)
             if header:
@@ -520,7 +532,12 @@ class RAYCAST_PT_ray_calculation_table(_Panel, bpy.types.Panel):
             return
         # narrow: two lines per sample; n and d | c & o: swatch, o | C, O: swatch, O
         split = col.split(factor=0.34)
-        split.label(text="n   d" if header else f"{cells['n']:<4} {cells['d']}")
+        if header:
+            split.label(text="n   d")
+        else:
+            cell = split.split(factor=0.5)
+            _sample_button(cell, cells["n"], chosen)
+            cell.label(text=cells["d"])
         sub = split.split(factor=0.5)
         if header:
             sub.label(text="c & o")
@@ -560,14 +577,16 @@ class RAYCAST_PT_ray_calculation_trilinear(_Panel, bpy.types.Panel):
             layout.label(text="No samples: the ray misses the voxel grid")
             return
         row = layout.row(align=True)
-        row.prop(p, "trilinear_sample", text="Sample n")
+        row.prop(p, "selected_sample", text="Sample n")
         row.label(text=f"of {len(rec)}")
         got = live.selected_trilinear(context.scene)
         if got is None:
+            _labels(layout, "Choose a sample: click its n in the Table, or set Sample n.",
+                    context, icon="INFO")
             return
         b, n = got
         room = max(16, _chars(context) - 3)
-        if n != p.trilinear_sample:
+        if n != p.selected_sample:
             _labels(layout, f"The ray has {len(rec)} samples: showing sample {n}.", context,
                     icon="INFO")
         if rec.front_densities is not None:

@@ -80,6 +80,10 @@ def _trilinear_changed(self, context):
     live.trilinear_changed(self.id_data)
 
 
+def _sample_selected(self, context):
+    live.sample_selected(self.id_data)
+
+
 def _row_changed(self, context):
     # the Color Ramp editor shows the same rows; then recast
     live.table_changed(self.id_data)
@@ -186,7 +190,8 @@ class RayCastingSettings(bpy.types.PropertyGroup):
         default=False, update=_changed)
     opacity_correction: BoolProperty(
         name="Opacity Correction", description="Scale sample opacities to the distance "
-        "between samples (alpha value scaling), so the image does not change with it",
+        "between samples (alpha value scaling), so the image converges instead of growing "
+        "more opaque as the distance shrinks",
         default=True, update=_changed)
     reference_distance: FloatProperty(
         name="Reference Distance", description="The sample distance at which the table's "
@@ -194,7 +199,7 @@ class RayCastingSettings(bpy.types.PropertyGroup):
         precision=3, update=_changed)
     supersampling: IntProperty(
         name="Supersampling", description="Cast s x s rays per pixel and average their "
-        "colours", min=1, max=3, default=1, update=_changed)
+        "colours", min=1, max=4, default=1, update=_changed)
     draw_sub_rays: BoolProperty(
         name="Draw Sub-Rays", description="Draw every supersampling ray instead of one ray "
         "per pixel", default=False, update=_changed)
@@ -281,9 +286,10 @@ class RayCastingSettings(bpy.types.PropertyGroup):
         name="Show Trilinear Cell", description="Draw in the viewport how the chosen sample "
         "of the selected ray gets its density: the 8 voxels around it and the 7 linear "
         "interpolations between them", default=False, update=_trilinear_changed)
-    trilinear_sample: IntProperty(
-        name="Sample", description="Which sample of the selected ray (n in the table) the "
-        "trilinear interpolation shows", min=1, default=1, update=_trilinear_changed)
+    selected_sample: IntProperty(
+        name="Selected Sample", description="Which sample of the selected ray (n in the "
+        "table) is highlighted in the viewport and broken down under Trilinear "
+        "Interpolation (0: none)", min=0, default=0, update=_sample_selected)
 
     # -- render image
     render_width: IntProperty(

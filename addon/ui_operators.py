@@ -13,7 +13,7 @@ import time
 
 import bpy
 import numpy as np
-from bpy.props import (EnumProperty, FloatProperty, FloatVectorProperty,
+from bpy.props import (EnumProperty, FloatProperty, FloatVectorProperty, IntProperty,
                        IntVectorProperty, StringProperty)
 
 from . import live, loader, preview_image, ramp_sync, ray_calc, table
@@ -750,6 +750,22 @@ class RAYCAST_OT_fly_to_camera(bpy.types.Operator):
         return {"FINISHED"}
 
 
+class RAYCAST_OT_select_sample(bpy.types.Operator):
+    """Select this sample of the ray: it is highlighted in the viewport and broken down under
+    Trilinear Interpolation (click it again to clear)"""
+
+    bl_idname = "raycast.select_sample"
+    bl_label = "Select Sample"
+    bl_options = {"REGISTER", "UNDO"}
+
+    n: IntProperty(name="Sample", description="n in the table (0: none)", min=0, default=0)
+
+    def execute(self, context):
+        props = context.scene.raycast
+        props.selected_sample = 0 if self.n == props.selected_sample else self.n
+        return {"FINISHED"}
+
+
 def zoom_to_cell(region_3d, breakdown):
     """Centre a 3D view (its ``region_3d``) on a sample's trilinear cell, close enough to
     see its 8 voxels (the view leaves the camera, if it looked through one)."""
@@ -945,7 +961,8 @@ classes = (RAYCAST_OT_open_volume, RAYCAST_OT_cancel_job, RAYCAST_OT_tf_add_row,
            RAYCAST_OT_tf_remove_row, RAYCAST_OT_tf_move_row, RAYCAST_OT_tf_preset,
            RAYCAST_OT_tf_suggest, RAYCAST_OT_tf_save, RAYCAST_OT_tf_load, RAYCAST_OT_tf_sort,
            RAYCAST_OT_tf_show_ramp, RAYCAST_OT_pick_pixel, RAYCAST_OT_render_image,
-           RAYCAST_OT_open_image, RAYCAST_OT_fly_to_camera, RAYCAST_OT_zoom_to_cell,
+           RAYCAST_OT_open_image, RAYCAST_OT_fly_to_camera, RAYCAST_OT_select_sample,
+           RAYCAST_OT_zoom_to_cell,
            RAYCAST_OT_ray_table_page,
            RAYCAST_OT_ray_table_copy, RAYCAST_OT_ray_table_save_csv, RAYCAST_OT_animation_play,
            RAYCAST_OT_animation_stop)

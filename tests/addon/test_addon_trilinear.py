@@ -22,11 +22,13 @@ def _cell(scene):
     return next((o for o in scene.objects if o.get("raycast_role") == "trilinear"), None)
 
 
-def _select_long_ray(ext, scene, samples=8):
+def _select_long_ray(ext, scene, samples=8, n=1):
+    """Select the first pixel whose ray takes ``samples`` samples, and its sample n."""
     frame = ext.live.frame(scene)
     i = next(k for k, r in enumerate(frame.records) if len(r) >= samples)
     p = scene.raycast
     bpy.ops.raycast.select_pixel(row=i // p.screen_width, col=i % p.screen_width)
+    p.selected_sample = n
     return frame, frame.records[i]
 
 
@@ -36,10 +38,21 @@ def test_no_cell_is_drawn_until_it_is_asked_for(ext, scene):
     assert ext.live.selected_trilinear(scene) is not None   # the panel's numbers are there
 
 
+def test_no_sample_is_chosen_until_one_is_picked(ext, scene):
+    p = scene.raycast
+    _select_long_ray(ext, scene, n=0)
+    p.show_trilinear = True
+    assert ext.live.selected_trilinear(scene) is None
+    assert ext.live.highlighted_sample(scene) == (-1, -1)
+    assert len(_cell(scene).data.vertices) == 0 if _cell(scene) else True
+    r = ui.draw(ext.package.panels.RAYCAST_PT_ray_calculation_trilinear, width=800)
+    assert "Choose a sample: click its n in the Table, or set Sample n." in r.texts()
+
+
 def test_the_cell_shows_the_chosen_samples_8_voxels_in_their_colours(ext, scene):
     p = scene.raycast
     frame, rec = _select_long_ray(ext, scene)
-    p.trilinear_sample = 5
+    p.selected_sample = 5
     p.show_trilinear = True
     mesh = _cell(scene).data
     b = ext.rc.sample_breakdown(frame.volume, rec, 4)
@@ -90,10 +103,10 @@ def test_the_cell_follows_the_sample_number_and_the_recast(ext, scene):
     p = scene.raycast
     frame, rec = _select_long_ray(ext, scene)
     p.show_trilinear = True
-    p.trilinear_sample = 2
+    p.selected_sample = 2
     part = attr(_cell(scene).data, "raycast_part")
     first = attr(_cell(scene).data, "position")[part == 3][0].copy()
-    p.trilinear_sample = 6
+    p.selected_sample = 6
     second = attr(_cell(scene).data, "position")[part == 3][0]
     assert np.linalg.norm(second - first) > 0.3              # four samples of 0.1 further
     p.sample_distance = 0.05
@@ -121,7 +134,7 @@ def test_moving_the_grid_box_moves_the_cell(ext, scene):
 def test_a_sample_number_past_the_ray_shows_its_last_sample(ext, scene):
     p = scene.raycast
     frame, rec = _select_long_ray(ext, scene)
-    p.trilinear_sample = len(rec) + 10
+    p.selected_sample = len(rec) + 10
     b, n = ext.live.selected_trilinear(scene)
     assert n == len(rec) and b.density == rec.densities[-1]
     r = ui.draw(ext.package.panels.RAYCAST_PT_ray_calculation_trilinear)
@@ -160,7 +173,7 @@ def test_toggling_the_cell_makes_no_new_datablocks(ext, scene):
     before = datablock_counts()
     for k in range(20):
         p.show_trilinear = bool(k % 2)
-        p.trilinear_sample = 1 + k % 7
+        p.selected_sample = 1 + k % 7
         p.sample_distance = 0.05 + 0.01 * (k % 3)
     assert datablock_counts() == before
 
@@ -169,7 +182,7 @@ def test_a_clamped_sample_draws_the_line_to_where_it_was_interpolated(ext, scene
     p = scene.raycast
     frame, rec = _select_long_ray(ext, scene)
     p.show_trilinear = True
-    p.trilinear_sample = 1          # the first sample sits half a sample inside the box
+    p.selected_sample = 1          # the first sample sits half a sample inside the box
     p.sample_distance = 0.01        # 0.005 inside: within half a voxel (1/32) of the face
     b, n = ext.live.selected_trilinear(scene)
     assert n == 1 and b.clamped.any()
@@ -185,7 +198,7 @@ def test_a_clamped_sample_draws_the_line_to_where_it_was_interpolated(ext, scene
 def test_panel_spells_out_the_corners_weights_and_lerps(ext, scene):
     p = scene.raycast
     frame, rec = _select_long_ray(ext, scene)
-    p.trilinear_sample = 3
+    p.selected_sample = 3
     b = ext.rc.sample_breakdown(frame.volume, rec, 2)
     r = ui.draw(ext.package.panels.RAYCAST_PT_ray_calculation_trilinear, width=400)
     text = r.texts()
@@ -216,3 +229,47 @@ def test_zoom_to_cell_centres_the_view_on_the_cell(ext, scene):
 def test_zoom_to_cell_asks_for_a_selected_ray_first(ext, scene):
     with pytest.raises(RuntimeError, match="select a pixel whose ray takes samples first"):
         bpy.ops.raycast.zoom_to_cell()
+
+
+def _sample_scales(ext, scene):
+    """Each evaluated sample sphere's radius over its point's radius, by (ray, index)."""
+    geom = evaluated(obj(scene, "samples"))
+    mesh = geom.mesh
+    pos = attr(mesh, "position").reshape(-1, 42, 3)
+    ray = attr(mesh, "raycast_ray").reshape(-1, 42)[:, 0]
+    index = attr(mesh, "raycast_index").reshape(-1, 42)[:, 0]
+    radius = attr(mesh, "raycast_radius").reshape(-1, 42)[:, 0]
+    size = np.linalg.norm(pos - pos.mean(axis=1, keepdims=True), axis=2).max(axis=1)
+    return ray, index, size / radius
+
+
+def test_the_selected_sample_is_drawn_larger_than_its_rays_others(ext, scene):
+    p = scene.raycast
+    frame, rec = _select_long_ray(ext, scene, n=4)
+    hit = next(i for i, r in enumerate(frame.records) if r is rec)
+    ray, index, scale = _sample_scales(ext, scene)
+    on_ray = ray == hit
+    chosen = on_ray & (index == 3)
+    assert chosen.sum() == 1
+    np.testing.assert_allclose(scale[chosen], 1.5 * ext.nodes.SELECTED_SAMPLE_SCALE, rtol=1e-4)
+    np.testing.assert_allclose(scale[on_ray & ~chosen], 1.5, rtol=1e-4)  # the selected ray's
+    np.testing.assert_allclose(scale[~on_ray], 1.0, rtol=1e-4)
+    assert ext.live.highlighted_sample(scene) == (hit, 3)
+    p.selected_sample = 0
+    ray, index, scale = _sample_scales(ext, scene)
+    np.testing.assert_allclose(scale[ray == hit], 1.5, rtol=1e-4)
+
+
+def test_clicking_a_table_rows_n_selects_that_sample_and_again_clears_it(ext, scene):
+    p = scene.raycast
+    _select_long_ray(ext, scene, n=0)
+    r = ui.draw(ext.package.panels.RAYCAST_PT_ray_calculation_table, width=600)
+    assert r.operator_ids().count("raycast.select_sample") >= 8   # one per row shown
+    assert bpy.ops.raycast.select_sample(n=6) == {"FINISHED"}
+    assert p.selected_sample == 6
+    assert ext.live.selected_trilinear(scene)[1] == 6
+    r = ui.draw(ext.package.panels.RAYCAST_PT_ray_calculation_table, width=300)
+    on = [a["text"] for name, a in r.calls if name == "operator" and a.get("icon") == "RADIOBUT_ON"]
+    assert on == ["6"]
+    bpy.ops.raycast.select_sample(n=6)
+    assert p.selected_sample == 0
