@@ -615,6 +615,7 @@ def _on_load_post(*_args):
             # matrix_world is not saved (runtime data): evaluate it before casting from it
             if scene.view_layers:
                 scene.view_layers[0].update()
+            sc.upgrade_node_groups(scene)   # a file of an older version of the add-on
             update_scene(scene)
 
 

@@ -24,6 +24,7 @@ from . import nodes
 __all__ = ["COLLECTION_NAME", "ROLES", "find_object", "find_collection", "setup_objects",
            "write_grid", "write_rays", "write_samples", "write_screen", "set_modifier_inputs",
            "modifier", "COLORS_KEY", "colors_outdated", "ensure_trilinear_object",
+           "upgrade_node_groups",
            "write_trilinear"]
 
 COLLECTION_NAME = "Ray Casting"
@@ -301,3 +302,30 @@ def write_trilinear(ob, arrays):
     geo.write_attribute(mesh, "raycast_part", arrays["part"], "POINT", "INT")
     _mark_linear(mesh)
     mesh.update()
+
+
+def upgrade_node_groups(scene):
+    """Rebuild, in place, the node groups and materials of the scene's ray casting objects
+    that an older version of the add-on saved (:data:`.nodes.NODES_VERSION`), and set their
+    modifiers' inputs again (a rebuilt group's sockets are new). Returns the roles rebuilt."""
+    rebuilt = []
+    ensure = {"rays": nodes.ensure_rays_group, "samples": nodes.ensure_samples_group,
+              "trilinear": nodes.ensure_trilinear_group}
+    for role, make in ensure.items():
+        ob = find_object(scene, role)
+        md = modifier(ob) if ob is not None else None
+        group = md.node_group if md is not None else None
+        if group is None or group.get("raycast_version") == nodes.NODES_VERSION:
+            continue
+        _ensure_modifier(ob, make())
+        inputs = {"Material": nodes.ensure_material("samples" if role == "trilinear" else role)}
+        if role == "rays":
+            inputs["Anchor"] = find_object(scene, "screen")
+        set_modifier_inputs(ob, inputs)
+        rebuilt.append(role)
+    for role in ("grid", "screen"):
+        mat = nodes.find_by_role(bpy.data.materials, role)
+        if mat is not None and mat.get("raycast_version") != nodes.NODES_VERSION:
+            nodes.ensure_material(role)
+            rebuilt.append(role)
+    return rebuilt

@@ -282,3 +282,27 @@ def test_the_rendered_image_is_packed_into_the_saved_file(ext, scene, tmp_path):
     got_size, got = pixels()
     assert got_size == size2 == (20, 10)
     np.testing.assert_allclose(got, again, atol=0.5 / 255 + 1e-6)
+
+
+def test_a_file_saved_by_an_older_add_on_gets_its_node_groups_rebuilt_on_load(ext, scene,
+                                                                             tmp_path):
+    # a samples group of an older layout: no Selected Ray / Selected Sample inputs
+    samples = obj(scene, "samples")
+    group = ext.scene.modifier(samples).node_group
+    for item in [i for i in group.interface.items_tree if i.name.startswith("Selected S")
+                 or i.name == "Selected Ray"]:
+        group.interface.remove(item)
+    group["raycast_version"] = ext.nodes.NODES_VERSION - 1
+    path = str(tmp_path / "older.blend")
+    bpy.ops.wm.save_as_mainfile(filepath=path)
+    bpy.ops.wm.read_homefile(use_empty=True)
+    bpy.ops.wm.open_mainfile(filepath=path)
+    scene = bpy.context.scene
+    md = ext.scene.modifier(obj(scene, "samples"))
+    assert md.node_group.get("raycast_version") == ext.nodes.NODES_VERSION
+    names = {i.name for i in md.node_group.interface.items_tree}
+    assert {"Selected Ray", "Selected Sample", "Material"} <= names
+    # the rebuilt group's Material input is set again: the spheres keep their material
+    item = next(i for i in md.node_group.interface.items_tree if i.name == "Material")
+    assert md[item.identifier] == ext.nodes.ensure_material("samples")
+    assert len([g for g in bpy.data.node_groups if g.get("raycast_role") == "samples"]) == 1
