@@ -31,6 +31,7 @@ __all__ = ["update_scene", "setup_scene", "select_pixel", "selected_records", "f
            "dataset_changed", "selection_changed", "volume_toggled", "table_changed",
            "table_replaced", "use_volume_file", "apply_recommended_transfer_function",
            "trilinear_changed", "selected_trilinear", "sample_selected", "highlighted_sample",
+           "lattice_stride", "LATTICE_CELLS",
            "suspended", "is_suspended", "timing", "is_set_up", "register", "unregister"]
 
 _STATES = {}
@@ -38,6 +39,8 @@ _suspend = 0
 _busy = False
 #: Above this many samples the spheres get fewer faces (the viewport stays responsive).
 MANY_SAMPLES = 20000
+#: The voxel lattice draws at most this many cells along the grid's longest side.
+LATTICE_CELLS = 32
 
 
 class _State:
@@ -49,6 +52,7 @@ class _State:
         self.good_source = None
         self.resolution = None
         self.timing = {}
+        self.lattice_key = None
 
 
 def _state(scene):
@@ -153,6 +157,7 @@ def update_scene(scene, raise_errors=False):
         t_arrays = time.perf_counter()
         if objs["grid"] is not None:
             sc.write_grid(objs["grid"], vol.half_extent)
+        _write_lattice(scene, vol, state)
         if objs["screen"] is not None:
             sc.write_screen(objs["screen"], corners, colors, H, W)
         fps = scene.render.fps / scene.render.fps_base
@@ -195,6 +200,28 @@ def update_scene(scene, raise_errors=False):
         return frame
     finally:
         _busy = False
+
+
+def _write_lattice(scene, vol, state):
+    """The voxel lattice of the setting, rewritten only when the grid or its placement
+    changed."""
+    mode = scene.raycast.voxel_lattice
+    key = (mode, vol.shape, tuple(vol.spacing), vol.matrix.tobytes())
+    if key == state.lattice_key and (mode == "NONE" or sc.find_object(scene, "lattice")):
+        return
+    if mode == "NONE":
+        sc.write_lattice(scene, None, 0.0)
+    else:
+        segments, stride = vol.voxel_lattice(faces_only=mode == "FACES",
+                                             max_cells=LATTICE_CELLS)
+        voxel = float(np.linalg.norm(vol.index_to_world()[:3, :3], axis=0).min())
+        sc.write_lattice(scene, segments, stride * voxel)
+    state.lattice_key = key
+
+
+def lattice_stride(vol):
+    """Voxels per drawn lattice cell for a volume (1: every voxel boundary is drawn)."""
+    return max(1, -(-max(vol.shape) // LATTICE_CELLS))
 
 
 _ANCHOR_GREY = (0.5, 0.5, 0.5, 1.0)

@@ -16,7 +16,7 @@ and samples show their colours in Solid mode too.
 import bpy
 import numpy as np
 
-__all__ = ["ensure_rays_group", "ensure_samples_group", "ensure_trilinear_group",
+__all__ = ["ensure_rays_group", "ensure_samples_group", "ensure_lines_group",
            "ensure_material", "find_by_role",
            "NODES_VERSION", "set_color_ramp", "COLOR_ATTRIBUTE"]
 
@@ -270,14 +270,15 @@ def ensure_samples_group():
     return group
 
 
-def ensure_trilinear_group():
-    """The node group drawing the Trilinear Cell: spheres and tubes from one mesh.
+def ensure_lines_group():
+    """The node group drawing the Trilinear Cell and the Voxel Lattice: spheres and tubes
+    from one mesh.
 
     Per-point attributes read: ``raycast_radius`` (a sphere's radius; 0 for the ends of
     lines), ``radius`` (the tube radius of the point's edges), ``raycast_color``. The
     mesh's edges become tubes, its points with a radius spheres. Extra input: ``Material``.
     """
-    group, fresh = _new_group("trilinear", "Ray Casting Trilinear Cell")
+    group, fresh = _new_group("lines", "Ray Casting Lines and Spheres")
     if not fresh:
         return group
     _interface(group, [("Geometry", "NodeSocketGeometry", None),

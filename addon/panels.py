@@ -136,6 +136,13 @@ class RAYCAST_PT_voxel_grid(_Panel, bpy.types.Panel):
             col.label(text=f"Spacing: {sx:.4g} x {sy:.4g} x {sz:.4g}")
             lo, hi = vol.value_range
             col.label(text=f"Value range: {lo:.6g} to {hi:.6g} (densities 0 to 1)")
+        layout.label(text="Voxel Lattice:")
+        layout.row().prop(p, "voxel_lattice", expand=True)
+        if p.voxel_lattice != "NONE" and vol is not None:
+            k = live.lattice_stride(vol)
+            if k > 1:
+                _labels(layout, f"Every {k}th voxel boundary: {max(vol.shape)} voxels along "
+                        f"the longest side are too many lines to draw one by one.", context)
         row = layout.row()
         row.active = volume_object.openvdb_available()
         row.prop(p, "show_volume")

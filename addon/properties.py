@@ -267,6 +267,13 @@ class RayCastingSettings(bpy.types.PropertyGroup):
         "second", min=0.01, max=100.0, default=2.0, update=_changed)
 
     # -- volume object and selection
+    voxel_lattice: EnumProperty(
+        name="Voxel Lattice", description="Draw the voxels' cell boundaries (at most 32 "
+        "cells along the longest side: a bigger grid shows every k-th boundary)",
+        items=[("NONE", "Box", "Only the grid box"),
+               ("FACES", "Faces", "The voxel boundaries on the box's faces"),
+               ("ALL", "Whole Grid", "The voxel boundaries through the whole grid")],
+        default="NONE", update=_changed)
     show_volume: BoolProperty(
         name="Show Volume", description="Also show the voxel grid itself as a Blender volume "
         "(written as OpenVDB), coloured by the transfer function", default=False,

@@ -2,7 +2,7 @@
 
 Objects live in the collection "Ray Casting" and carry the custom property
 ``raycast_role`` (``grid``, ``camera``, ``screen``, ``rays``, ``samples``,
-``volume``, ``trilinear``); there is one object per role, never one per ray or sample.
+``volume``, ``trilinear``, ``lattice``); there is one object per role, never one per ray or sample.
 Materials and node groups carry a role too, so running the set-up again reuses
 them instead of making ``.001`` copies.
 
@@ -24,7 +24,7 @@ from . import nodes
 __all__ = ["COLLECTION_NAME", "ROLES", "find_object", "find_collection", "setup_objects",
            "write_grid", "write_rays", "write_samples", "write_screen", "set_modifier_inputs",
            "modifier", "COLORS_KEY", "colors_outdated", "ensure_trilinear_object",
-           "upgrade_node_groups",
+           "upgrade_node_groups", "write_lattice",
            "write_trilinear"]
 
 COLLECTION_NAME = "Ray Casting"
@@ -32,7 +32,7 @@ COLLECTION_NAME = "Ray Casting"
 #: Files saved before colours were linearised lack it (their colours are the raw values).
 COLORS_KEY = "raycast_colors"
 _LINEAR = "linear"
-ROLES = ("grid", "camera", "screen", "rays", "samples", "volume", "trilinear")
+ROLES = ("grid", "camera", "screen", "rays", "samples", "volume", "trilinear", "lattice")
 MODIFIER_NAME = "Ray Casting"
 
 
@@ -280,7 +280,7 @@ def ensure_trilinear_object(scene):
         mesh.materials.append(nodes.ensure_material("samples"))
         ob = _new_object(_ensure_collection(scene), "Trilinear Cell", mesh, "trilinear")
         ob.hide_select = True   # clicks go through it to the rays and the grid box
-    _ensure_modifier(ob, nodes.ensure_trilinear_group())
+    _ensure_modifier(ob, nodes.ensure_lines_group())
     set_modifier_inputs(ob, {"Material": nodes.ensure_material("samples")})
     return ob
 
@@ -310,7 +310,7 @@ def upgrade_node_groups(scene):
     modifiers' inputs again (a rebuilt group's sockets are new). Returns the roles rebuilt."""
     rebuilt = []
     ensure = {"rays": nodes.ensure_rays_group, "samples": nodes.ensure_samples_group,
-              "trilinear": nodes.ensure_trilinear_group}
+              "trilinear": nodes.ensure_lines_group, "lattice": nodes.ensure_lines_group}
     for role, make in ensure.items():
         ob = find_object(scene, role)
         md = modifier(ob) if ob is not None else None
@@ -318,7 +318,8 @@ def upgrade_node_groups(scene):
         if group is None or group.get("raycast_version") == nodes.NODES_VERSION:
             continue
         _ensure_modifier(ob, make())
-        inputs = {"Material": nodes.ensure_material("samples" if role == "trilinear" else role)}
+        inputs = {"Material": nodes.ensure_material("samples" if role in ("trilinear", "lattice")
+                                                   else role)}
         if role == "rays":
             inputs["Anchor"] = find_object(scene, "screen")
         set_modifier_inputs(ob, inputs)
@@ -329,3 +330,42 @@ def upgrade_node_groups(scene):
             nodes.ensure_material(role)
             rebuilt.append(role)
     return rebuilt
+
+
+_LATTICE_GREY = (0.75, 0.75, 0.75, 0.6)
+
+
+def write_lattice(scene, segments, cell_size):
+    """Draw the voxel lattice: ``segments`` (M, 2, 3) world lines, or None to empty it.
+
+    The viewport draws the mesh's edges as thin lines (the modifier is off there); renders
+    get tubes about 3% of a drawn cell (``cell_size``, world units) thick.
+    """
+    ob = find_object(scene, "lattice")
+    if segments is None:
+        if ob is not None and len(ob.data.vertices):
+            ob.data.clear_geometry()
+            ob.data.update()
+        return ob
+    if ob is None:
+        mesh = bpy.data.meshes.new("Voxel Lattice")
+        mesh.materials.append(nodes.ensure_material("samples"))
+        ob = _new_object(_ensure_collection(scene), "Voxel Lattice", mesh, "lattice")
+        ob.hide_select = True   # clicks go through it to the rays and the grid box
+    md = _ensure_modifier(ob, nodes.ensure_lines_group())
+    md.show_viewport = False
+    set_modifier_inputs(ob, {"Material": nodes.ensure_material("samples")})
+    seg = np.asarray(segments, np.float64).reshape(-1, 2, 3)
+    mesh = ob.data
+    geo.set_mesh_lines(mesh, seg.reshape(-1, 3), np.arange(2 * len(seg)).reshape(-1, 2))
+    n = 2 * len(seg)
+    geo.write_attribute(mesh, nodes.COLOR_ATTRIBUTE,
+                        colors.rgba_to_linear(np.tile(_LATTICE_GREY, (n, 1))), "POINT",
+                        "FLOAT_COLOR")
+    geo.set_active_color(mesh, nodes.COLOR_ATTRIBUTE)
+    geo.write_attribute(mesh, "raycast_radius", np.zeros(n, np.float32), "POINT", "FLOAT")
+    radius = float(np.clip(0.03 * cell_size, 0.0005, 0.004))
+    geo.write_attribute(mesh, "radius", np.full(n, radius, np.float32), "POINT", "FLOAT")
+    _mark_linear(mesh)
+    mesh.update()
+    return ob

@@ -167,7 +167,9 @@ STEPS = (
          "1 (dense); each voxel fills a small box-shaped cell and its value sits at the "
          "cell's centre. The box keeps the grid's proportions (its longest side is 2 units). "
          "Move, rotate or scale it (G, R, S) and the rays are cast again. What is inside can "
-         "only be seen through the rays: in the render preview or a rendered image."),
+         "only be seen through the rays: in the render preview or a rendered image. Voxel "
+         "Lattice (Voxel Grid panel) draws the voxels' cells on the box's faces or through "
+         "the whole grid."),
     Step("Select a Voxel Grid",
          "The Voxel Grid menu holds the built-in grids; Local Volumes lists the real scans "
          "found on this computer, and Open reads .raw, .raw.gz, .npy and .vdb files (a raw "

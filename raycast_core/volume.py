@@ -139,6 +139,54 @@ class Volume:
         """ndarray, shape (4, 4): inverse of :meth:`world_to_index`."""
         return np.linalg.inv(self.world_to_index())
 
+    def voxel_lattice(self, faces_only=False, max_cells=32):
+        """The voxels' cell boundaries as line segments in world space, for drawing the grid.
+
+        Parameters
+        ----------
+        faces_only : bool, optional
+            Only the lines on the box's six faces (default: through the whole grid).
+        max_cells : int, optional
+            At most this many cells along the longest axis: a bigger grid draws every
+            ``stride``-th boundary (``stride = ceil(max(shape) / max_cells)``), and always
+            the box's faces.
+
+        Returns
+        -------
+        segments : ndarray of float64, shape (M, 2, 3)
+            Each line's two ends.
+        stride : int
+            Voxels per drawn cell (1: every voxel).
+
+        Examples
+        --------
+        >>> segments, stride = Volume(np.zeros((2, 1, 1), np.uint8)).voxel_lattice()
+        >>> len(segments), stride      # 2 x 2 lines along x, 3 x 2 along y, 3 x 2 along z
+        (16, 1)
+        """
+        if int(max_cells) < 1:
+            raise ValueError(f"max_cells must be at least 1; got {max_cells!r}")
+        shape = self.shape
+        stride = max(1, -(-max(shape) // int(max_cells)))
+        planes = [np.unique(np.r_[np.arange(0, n, stride), n]).astype(np.float64)
+                  for n in shape]
+        parts = []
+        for axis in range(3):
+            a, b = [k for k in range(3) if k != axis]
+            pa, pb = np.meshgrid(planes[a], planes[b], indexing="ij")
+            pa, pb = pa.ravel(), pb.ravel()
+            if faces_only:
+                on_face = ((pa == 0) | (pa == shape[a])) | ((pb == 0) | (pb == shape[b]))
+                pa, pb = pa[on_face], pb[on_face]
+            ends = np.zeros((len(pa), 2, 3))
+            ends[:, :, a] = pa[:, None]
+            ends[:, :, b] = pb[:, None]
+            ends[:, 1, axis] = shape[axis]
+            parts.append(ends)
+        seg = np.concatenate(parts)
+        m = self.index_to_world()
+        return seg @ m[:3, :3].T + m[:3, 3], int(stride)
+
     def corners(self):
         """ndarray, shape (8, 3): the box's corners in world space."""
         h = self.half_extent

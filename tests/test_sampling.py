@@ -242,3 +242,51 @@ def test_group_order_is_lexsort_with_ties_and_runs():
     t = np.round(rng.random(5000) * 20, 1)          # many exact ties
     t[:1000] = np.sort(t[:1000])                     # and sorted runs, as plane cuts give
     np.testing.assert_array_equal(_group_order(group, t), np.lexsort((t, group)))
+
+
+# -- the voxel lattice (drawing the voxel structure: the thesis's future work) ---------------
+
+def test_voxel_lattice_draws_every_voxel_boundary_of_a_small_grid():
+    vol = rc.Volume(np.zeros((3, 2, 1), np.uint8))
+    seg, stride = vol.voxel_lattice()
+    assert stride == 1
+    # planes: x 4, y 3, z 2; lines along x: 3 x 2, along y: 4 x 2, along z: 4 x 3
+    assert len(seg) == 6 + 8 + 12
+    # every end lies on voxel boundaries: whole numbers in index space
+    m = vol.world_to_index()
+    u = seg.reshape(-1, 3) @ m[:3, :3].T + m[:3, 3]
+    np.testing.assert_allclose(u, np.round(u), atol=1e-9)
+
+
+def test_voxel_lattice_of_a_big_grid_draws_every_stride_th_boundary_and_the_faces():
+    vol = rc.Volume(np.zeros((100, 10, 64), np.uint8))
+    seg, stride = vol.voxel_lattice(max_cells=32)
+    assert stride == 4                                  # ceil(100 / 32)
+    m = vol.world_to_index()
+    u = (seg.reshape(-1, 3) @ m[:3, :3].T + m[:3, 3]).reshape(-1, 2, 3)
+    xs = np.unique(np.round(u[..., 0], 9))
+    assert xs.tolist() == list(range(0, 100, 4)) + [100]    # the face at 100 too
+    ys = np.unique(np.round(u[..., 1], 9))
+    assert ys.tolist() == [0, 4, 8, 10]
+
+
+def test_voxel_lattice_on_the_faces_only_keeps_the_lines_on_the_box():
+    vol = rc.Volume(np.zeros((4, 4, 4), np.uint8))
+    seg, _ = vol.voxel_lattice(faces_only=True)
+    h = vol.half_extent
+    on_face = (np.isclose(np.abs(seg), h).sum(axis=2) >= 2).all(axis=1)
+    assert on_face.all()
+    # 5 x 5 lines along each axis, of which the 3 x 3 inner ones are dropped
+    assert len(seg) == 3 * (25 - 9)
+
+
+def test_voxel_lattice_follows_the_volume_matrix():
+    vol = rc.Volume(np.zeros((2, 2, 2), np.uint8))
+    vol.matrix = np.array([[2.0, 0, 0, 1.0], [0, 1, 0, 0], [0, 0, 1, 0], [0, 0, 0, 1]])
+    seg, _ = vol.voxel_lattice()
+    assert seg[..., 0].min() == pytest.approx(-1.0) and seg[..., 0].max() == pytest.approx(3.0)
+
+
+def test_voxel_lattice_refuses_fewer_than_one_cell():
+    with pytest.raises(ValueError, match="max_cells must be at least 1"):
+        rc.Volume(np.zeros((2, 2, 2), np.uint8)).voxel_lattice(max_cells=0)
