@@ -13,6 +13,7 @@ Writes DIR/result.json (steps, screenshots, errors) and screenshots to DIR/shots
 """
 
 import faulthandler
+import importlib
 import json
 import math
 import os
@@ -65,6 +66,11 @@ STEPS = [
          needs=[("role", "samples")]),
     dict(id="show_volume", what="Show Volume: the grid as a Blender Volume object (OpenVDB), "
          "in Material Preview", needs=[("role", "grid")]),
+    dict(id="trilinear_cell", what="select a sample in the ray table's radio buttons, draw "
+         "its trilinear cell and Zoom to Cell in the viewport",
+         needs=[("operator", "raycast.zoom_to_cell"), ("operator", "raycast.select_sample")]),
+    dict(id="voxel_lattice", what="Voxel Lattice on the box's faces and through the grid",
+         needs=[("role", "grid")]),
     dict(id="final_window", what="a screenshot of the whole window"),
 ]
 
@@ -860,6 +866,77 @@ def step_show_volume(spec):
     yield 0.3
     if not (vol.hide_viewport and vol.hide_render):
         raise RuntimeError("Show Volume off did not hide the Volume object")
+
+
+def _view_state(area):
+    r3d = area.spaces.active.region_3d
+    return (r3d.view_perspective, tuple(r3d.view_location), r3d.view_distance,
+            tuple(r3d.view_rotation))
+
+
+def _restore_view(area, state):
+    r3d = area.spaces.active.region_3d
+    r3d.view_perspective, r3d.view_location, r3d.view_distance, r3d.view_rotation = state
+
+
+def step_trilinear_cell(spec):
+    props = scene().raycast
+    props.dataset = "buckyball"
+    props.sample_distance = 0.02
+    yield 0.5
+    live = importlib.import_module(OPTS["module"] + ".live")
+    frame = live.frame(scene())
+    i = max(range(len(frame.records)), key=lambda k: len(frame.records[k]))
+    row, col = divmod(i, props.screen_width)
+    win, area, reg, _ = view3d()
+    with override(area, reg):
+        bpy.ops.raycast.select_pixel(row=row, col=col)
+        n = len(frame.records[i]) // 2
+        if bpy.ops.raycast.select_sample(n=n) != {"FINISHED"} or props.selected_sample != n:
+            raise RuntimeError("select_sample(n=%d): selected_sample %d" % (
+                n, props.selected_sample))
+    before = _view_state(area)
+    with override(area, reg):
+        ret = bpy.ops.raycast.zoom_to_cell()
+    yield 0.5
+    cell = by_role("trilinear")
+    got = live.selected_trilinear(scene())
+    if ret != {"FINISHED"} or cell is None or not len(cell.data.vertices) or got is None:
+        raise RuntimeError("zoom_to_cell -> %s, cell %r, breakdown %r" % (ret, cell, got))
+    centre = got[0].voxel_positions.mean(axis=0)
+    loc = area.spaces.active.region_3d.view_location
+    if max(abs(a - b) for a, b in zip(loc, centre)) > 1e-4:
+        raise RuntimeError("the view is centred at %s, the cell at %s" % (tuple(loc),
+                                                                        tuple(centre)))
+    log("sample %d of pixel (%d, %d): cell %s, d = %.3f" % (n, row, col, got[0].cell,
+                                                            got[0].density))
+    screenshot("viewport_trilinear_cell", "the trilinear cell of sample %d, zoomed" % n)
+    _restore_view(area, before)
+    props.show_trilinear = False
+    props.selected_sample = 0
+    props.sample_distance = 0.1
+    yield 0.5
+
+
+def step_voxel_lattice(spec):
+    props = scene().raycast
+    if not hasattr(props, "voxel_lattice"):
+        raise Skip("the add-on has no voxel_lattice setting")
+    props.dataset = "buckyball"
+    for mode, name in (("FACES", "viewport_voxel_lattice_faces"),
+                       ("ALL", "viewport_voxel_lattice_all")):
+        props.voxel_lattice = mode
+        yield 0.5
+        lat = by_role("lattice")
+        if lat is None or not len(lat.data.edges) or props.last_error:
+            raise RuntimeError("Voxel Lattice %s: object %r, last_error %r" % (
+                mode, lat, props.last_error))
+        log("Voxel Lattice %s: %d lines" % (mode, len(lat.data.edges)))
+        screenshot(name, "the voxel lattice, %s" % mode.lower())
+    props.voxel_lattice = "NONE"
+    yield 0.3
+    if len(by_role("lattice").data.edges):
+        raise RuntimeError("Voxel Lattice Box left lines drawn")
 
 
 def step_final_window(spec):
