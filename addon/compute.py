@@ -40,7 +40,8 @@ def settings_from_props(p):
                        reference_distance=p.reference_distance,
                        background=tuple(p.background), supersampling=p.supersampling,
                        preintegrated=p.preintegrated, exact_maximum=p.exact_maximum,
-                       hit_refinement=p.hit_refinement, jitter=p.jitter)
+                       hit_refinement=p.hit_refinement, jitter=p.jitter,
+                       shading=p.shading, ambient=p.ambient)
 
 
 def transfer_function_from_props(p):

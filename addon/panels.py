@@ -177,6 +177,12 @@ class RAYCAST_PT_ray_casting(_Panel, bpy.types.Panel):
         row = layout.row()
         row.active = p.method == "first"
         row.prop(p, "density_matching_value", text="Density Matching (Y)", slider=True)
+        row = layout.row(align=True)
+        row.active = p.method == "first"
+        row.prop(p, "shading")
+        sub = row.row(align=True)
+        sub.active = p.method == "first" and p.shading
+        sub.prop(p, "ambient", slider=True)
         row = layout.row()
         row.active = p.method == "accumulate"
         row.prop(p, "opacity_cutoff", text="Opacity Cutoff (X)", slider=True)

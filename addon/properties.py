@@ -173,6 +173,13 @@ class RayCastingSettings(bpy.types.PropertyGroup):
     density_matching_value: FloatProperty(
         name="Density Matching Value", description="The density the 'first' method looks "
         "for (Y)", min=0.0, max=1.0, default=0.5, subtype="FACTOR", update=_changed)
+    shading: BoolProperty(
+        name="Shading", description="'First': shade the surface it finds (a headlight on the "
+        "density gradient) instead of painting f(Y) flat; renders on the NumPy path",
+        default=False, update=_changed)
+    ambient: FloatProperty(
+        name="Ambient", description="'First' with shading: the light a surface facing away "
+        "still gets (k_a)", min=0.0, max=1.0, default=0.3, subtype="FACTOR", update=_changed)
     opacity_cutoff: FloatProperty(
         name="Opacity Cutoff", description="'Accumulate' stops compositing when the "
         "composited opacity reaches this value (X)", min=0.0, max=1.0, default=0.99,

@@ -66,6 +66,12 @@ def _add_render_args(p, size=256):
                    help="maximum: the exact in-cell maximum of the trilinear field along the ray")
     o.add_argument("--jitter", action="store_true",
                    help="a per-ray random sample offset within each segment (against banding)")
+    g.add_argument("--shading", action="store_true",
+                   help="first: shade the surface (Lambert, a headlight on the density "
+                        "gradient) instead of a flat f(Y)")
+    g.add_argument("--ambient", type=float, default=0.3,
+                   help="first with --shading: the light a surface facing away gets, 0-1 "
+                        "(default 0.3)")
     g.add_argument("--tf", default=None,
                    help="transfer function: a preset name (see `datasets`) or a JSON file; "
                         "default the dataset's recommended table")
@@ -133,7 +139,8 @@ def _settings(args):
                         reference_distance=args.reference_distance,
                         background=tuple(args.background), supersampling=args.supersampling,
                         preintegrated=args.preintegrated, hit_refinement=args.hit_refinement,
-                        exact_maximum=args.exact_maximum, jitter=args.jitter)
+                        exact_maximum=args.exact_maximum, jitter=args.jitter,
+                        shading=args.shading, ambient=args.ambient)
     except ValueError as exc:
         raise CLIError(str(exc)) from None
 

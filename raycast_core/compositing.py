@@ -511,4 +511,6 @@ OPTION_FORMULAS = {
                    " (hit_refinement bisect)"),
     "jitter": ("jitter: each ray's samples sit at one random fraction of their segments\n"
                " (a hash of the ray and jitter_seed) instead of the midpoints"),
+    "shading": ("shading: C = f(Y).rgb f(Y).a (k_a + (1 - k_a) |N . L|) from the hit on: N the\n"
+                " density gradient's direction at the hit, L back along the ray, k_a ambient"),
 }

@@ -49,6 +49,9 @@ class RayRecord:
     front_densities : ndarray of float32, shape (N,) or None
         Pre-integrated accumulate only: the density at the front end of each segment (the
         previous row's density; the entry point's for the first row).
+    shade : float or None
+        First with ``settings.shading`` only: k_a + (1 - k_a) |N . L| at the hit, the
+        factor on f(Y)'s colour in the C column from the hit on; None without a hit.
     method : str
 
     With ``settings.preintegrated`` (accumulate) each row is a *segment*: ``t`` and
@@ -78,6 +81,7 @@ class RayRecord:
     settings: Settings
     hit_t: Optional[float] = None
     front_densities: Optional[np.ndarray] = None
+    shade: Optional[float] = None
 
     @property
     def method(self):
@@ -185,7 +189,7 @@ def formulas(method, settings=None):
             ("exact_maximum", method == "maximum" and s.exact_maximum),
             ("hit_linear", method == "first" and s.hit_refinement == "linear"),
             ("hit_bisect", method == "first" and s.hit_refinement == "bisect"),
-            ("jitter", s.jittering)) if on]
+            ("jitter", s.jittering), ("shading", s.shading_first)) if on]
         if notes:
             text = text + "\n" + "\n".join(notes)
     return text
@@ -241,6 +245,14 @@ def cast_rays(volume, tf, origins, directions, settings=None):
             C[i], O[i] = c[-1, :3], c[-1, 3]
         ti = int(term[i]) if term[i] >= 0 else None
         comp = finish_record(cat["densities"], cat, ti, settings)
+        shade = None
+        if settings.shading_first and ti is not None and np.isfinite(m.hit_s[i]):
+            from .render import _shade_hits
+            c = np.zeros((1, 3), np.float32) + 1.0
+            _shade_hits(volume, rays, np.array([i]), m.hit_s[i:i + 1], c, settings)
+            shade = float(c[0, 0])
+            C[i] = C[i] * np.float32(shade)
+            comp.composited_colors[ti:] *= np.float32(shade)
         n = len(comp.densities)
         t = cat["t"][:n]
         # the pixel takes the same C and O as the whole-image renderer
@@ -258,7 +270,7 @@ def cast_rays(volume, tf, origins, directions, settings=None):
             composited_colors=comp.composited_colors,
             composited_opacities=comp.composited_opacities,
             termination_index=ti, color=rgba, settings=settings, hit_t=hit_t,
-            front_densities=front))
+            front_densities=front, shade=shade))
     return records
 
 

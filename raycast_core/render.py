@@ -481,8 +481,11 @@ def _cast(volume, tf, rays, chunks, settings, kernel, progress, cancel, threads,
         if kernel is not None:
             c, o, peak = kernel(volume, tf, rays, settings, chunk, skip, stop)
         else:
-            m = march(volume, tf, rays, settings, chunk, cancel_event=stop, skip=skip)
+            m = march(volume, tf, rays, settings, chunk, cancel_event=stop, skip=skip,
+                      hits=settings.shading_first)
             c, o, peak = m.C, m.O, m.value
+            if settings.shading_first:
+                _shade_hits(volume, rays, chunk, m.hit_s, c, settings)
         if exact_max:
             from .maxima import ray_maxima
             best = ray_maxima(volume, rays.origins[chunk], rays.directions[chunk], lower=peak,
@@ -522,6 +525,17 @@ def _cast(volume, tf, rays, chunks, settings, kernel, progress, cancel, threads,
     return np.concatenate([rgb, O[:, None]], axis=1)
 
 
+def _shade_hits(volume, rays, index, hit_s, C, settings):
+    """Scale first's colours ``C`` (R, 3) in place by the shading of each ray's hit."""
+    from .shading import shade_factors
+    hit = np.flatnonzero(np.isfinite(hit_s))
+    if not hit.size:
+        return
+    rows = index[hit]
+    u = rays.entry[rows].astype(np.float64) + hit_s[hit, None] * rays.step[rows]
+    C[hit] *= shade_factors(volume, u, rays.directions[rows], settings.ambient)[:, None]
+
+
 ENGINES = ("auto", "numpy", "numba")
 
 
@@ -531,6 +545,11 @@ def _engine(engine, settings, volume):
     if engine not in ENGINES:
         raise ValueError(f"engine must be one of {', '.join(ENGINES)}; got {engine!r}")
     if engine == "numpy":
+        return None
+    if settings.shading_first:
+        if engine == "numba":
+            raise ValueError("engine='numba': first's shading renders on the NumPy path only; "
+                             "use engine='numpy' or 'auto'")
         return None
     from . import _numba
     if not _numba.available():

@@ -86,6 +86,15 @@ class Settings:
         reproducible and ``render`` and ``cast_ray`` agree.
     jitter_seed : int
         Seed of the jitter offsets (>= 0); change it per frame for fresh noise.
+    shading : bool
+        First only: shade the surface it finds (Lambert, two-sided, with a headlight),
+        so an iso-surface shows its shape instead of a flat f(Y) silhouette: C = f(Y).rgb
+        f(Y).a (k_a + (1 - k_a) |N . L|), N the direction of the density gradient at the
+        hit (central differences of the trilinear field, half a voxel apart), L the
+        direction back along the ray; O stays f(Y).a. Where the gradient is zero the
+        surface is lit fully. Renders on the NumPy path.
+    ambient : float
+        k_a of ``shading``, in [0, 1]: the light a surface facing away still gets.
 
     Examples
     --------
@@ -111,6 +120,8 @@ class Settings:
     exact_maximum: bool = False
     jitter: bool = False
     jitter_seed: int = 0
+    shading: bool = False
+    ambient: float = 0.3
 
     def __post_init__(self):
         set_ = lambda k, v: object.__setattr__(self, k, v)  # noqa: E731 (frozen dataclass)
@@ -125,7 +136,7 @@ class Settings:
         set_("density_matching_value",
              _check_unit("density_matching_value", self.density_matching_value))
         for name in ("early_ray_termination", "opacity_correction", "preintegrated",
-                     "exact_maximum", "jitter"):
+                     "exact_maximum", "jitter", "shading"):
             v = getattr(self, name)
             if not isinstance(v, (bool, int)) or v not in (0, 1):
                 raise ValueError(f"{name} must be True or False; got {v!r}")
@@ -143,6 +154,7 @@ class Settings:
         if not 1 <= int(s) <= 4:
             raise ValueError(f"supersampling must be an integer in 1-4; got {s!r}")
         set_("supersampling", int(s))
+        set_("ambient", _check_unit("ambient", self.ambient))
         if self.hit_refinement not in HIT_REFINEMENTS:
             raise ValueError(f"hit_refinement must be one of {', '.join(HIT_REFINEMENTS)}; "
                              f"got {self.hit_refinement!r}")
@@ -159,6 +171,11 @@ class Settings:
     def preintegrating(self):
         """True when accumulate composites pre-integrated segments."""
         return self.preintegrated and self.method == "accumulate"
+
+    @property
+    def shading_first(self):
+        """True when first's hits are shaded."""
+        return self.shading and self.method == "first"
 
     @property
     def jittering(self):

@@ -35,7 +35,8 @@ def test_setting_change_recasts(ext, scene):
 
 @pytest.mark.parametrize("method, option, value", [
     ("accumulate", "preintegrated", True), ("maximum", "exact_maximum", True),
-    ("first", "hit_refinement", "bisect"), ("accumulate", "jitter", True)])
+    ("first", "hit_refinement", "bisect"), ("accumulate", "jitter", True),
+    ("first", "shading", True)])
 def test_accuracy_options_reach_the_core_and_recolour_the_screen(ext, scene, method, option,
                                                                  value):
     p = scene.raycast

@@ -35,7 +35,8 @@ def core_inputs(ext, scene):
                            reference_distance=p.reference_distance,
                            background=tuple(p.background), supersampling=p.supersampling,
                            preintegrated=p.preintegrated, exact_maximum=p.exact_maximum,
-                           hit_refinement=p.hit_refinement, jitter=p.jitter)
+                           hit_refinement=p.hit_refinement, jitter=p.jitter,
+                           shading=p.shading, ambient=p.ambient)
     return vol, tf, cam, settings
 
 
