@@ -4,7 +4,10 @@ The thesis's Figure 8: the full histogram (top half) and the one that ignores de
 below 0.07 (bottom half), where the interesting peaks show. Each image column is a
 density bin (0 at the left, 1 at the right); bar heights are the counts scaled to the
 half's tallest bar. Every row of the table is a vertical line at its density, with a
-swatch of its colour at the top. Written into the Blender image "Ray Casting Histogram"
+swatch of its colour at the top. Over the bars, the table's opacity is drawn as a curve
+(alpha 0 at a half's bottom, 1 at the top of its bars), in the table's colour at each
+density: the graph the thesis's future work asks for (x the density, y the alpha, in the
+colour of the table there). Written into the Blender image "Ray Casting Histogram"
 (role ``histogram``) and shown in the sidebar as an icon.
 """
 
@@ -15,6 +18,7 @@ from . import raycast_core as rc
 
 __all__ = ["SIZE", "HEADROOM", "BACKGROUND", "FULL_BAR", "CROPPED_BAR", "MARKER",
            "histogram_of", "bar_heights", "key_columns", "histogram_pixels", "write_histogram",
+           "opacity_curve",
            "HISTOGRAM_ICON", "clear_cache"]
 
 SIZE = 256
@@ -63,10 +67,32 @@ def key_columns(keys, width):
     return np.rint(np.clip(np.asarray(keys, np.float64), 0, 1) * (width - 1)).astype(np.int64)
 
 
-def histogram_pixels(hist, keys=(), colors=(), size=SIZE):
+def opacity_curve(tf, size=SIZE):
+    """The table's opacity curve in the image: ``(mask, colours)``, a (size, size) bool mask
+    of its pixels in both halves and their (size, size, 4) RGBA (the table's colour at the
+    column's density, lightened so dark colours show on the dark background)."""
+    half = size // 2
+    room = half - 1 - HEADROOM
+    d = np.arange(size, dtype=np.float32) / (size - 1)
+    rgba = tf(d)
+    # row of alpha a within a half: its bar area's bottom row for 0, its top for 1
+    y = (half - 2) - np.rint(np.clip(rgba[:, 3], 0, 1) * (room - 1)).astype(np.int64)
+    lo = np.minimum(y, np.r_[y[:1], y[:-1]])    # join each column to the one before it
+    hi = np.maximum(y, np.r_[y[:1], y[:-1]])
+    rows = np.arange(half)[:, None]
+    in_half = (rows >= lo[None, :]) & (rows <= hi[None, :])
+    mask = np.concatenate([in_half, in_half])
+    colour = np.empty((size, size, 4), np.float32)
+    colour[..., :3] = 0.35 + 0.65 * np.clip(rgba[None, :, :3], 0, 1)
+    colour[..., 3] = 1.0
+    return mask, colour
+
+
+def histogram_pixels(hist, keys=(), colors=(), size=SIZE, tf=None):
     """The histogram image, (size, size, 4) RGBA with row 0 at the top.
 
-    ``hist`` is an ``rc.Histogram``; ``keys`` and ``colors`` the table's rows.
+    ``hist`` is an ``rc.Histogram``; ``keys`` and ``colors`` the table's rows; ``tf`` (a
+    ``rc.TransferFunction``), when given, adds its opacity curve.
     """
     half = size // 2
     img = np.empty((size, size, 4), np.float32)
@@ -87,13 +113,16 @@ def histogram_pixels(hist, keys=(), colors=(), size=SIZE):
         for top in (0, half):
             x0, x1 = max(0, x - 2), min(size, x + 3)
             img[top + 1:top + 6, x0:x1] = sw
+    if tf is not None:
+        mask, colour = opacity_curve(tf, size)
+        img[mask] = colour[mask]
     return img
 
 
 def write_histogram(volume, tf):
     """Rewrite the "Ray Casting Histogram" image and icon for a volume and a table."""
     from .preview_image import write_image
-    px = histogram_pixels(histogram_of(volume), tf.keys, tf.colors)
+    px = histogram_pixels(histogram_of(volume), tf.keys, tf.colors, tf=tf)
     img = write_image("Ray Casting Histogram", "histogram", px)
     icons.set_image(HISTOGRAM_ICON, px)
     return img

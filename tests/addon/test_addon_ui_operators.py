@@ -809,6 +809,8 @@ def test_histogram_image_follows_the_histogram(ext, scene):
     px = image_pixels(img)
     half = hi.SIZE // 2
     keys = [r.density for r in p.transfer_function]
+    tf = ext.rc.TransferFunction([(r.density, tuple(r.color)) for r in p.transfer_function])
+    curve, _ = hi.opacity_curve(tf, hi.SIZE)
     marked = set()
     for x in hi.key_columns(keys, hi.SIZE):
         marked.update(range(x - 2, x + 3))
@@ -816,12 +818,15 @@ def test_histogram_image_follows_the_histogram(ext, scene):
         heights = hi.bar_heights(counts, hi.SIZE, half - 1 - hi.HEADROOM)
         area = px[top:top + half - 1]
         is_bar = np.all(np.abs(area - np.array(colour, np.float32)) < 1.5 / 255, axis=-1)
+        on_curve = curve[top:top + half - 1]
         for x in range(hi.SIZE):
             if x in marked:
                 continue
-            assert is_bar[:, x].sum() == heights[x], (top, x)
+            bars = is_bar[:, x] | (on_curve[:, x] & (np.arange(half - 1) >= half - 1 -
+                                                     heights[x]))  # a bar under the curve
+            assert bars.sum() == heights[x], (top, x)
             if heights[x]:  # bars stand on the bottom of their half
-                assert is_bar[-heights[x]:, x].all()
+                assert bars[-heights[x]:].all()
         assert heights.max() == half - 1 - hi.HEADROOM
     # the cropped half is empty below 0.07
     assert not h.cropped[: int(0.07 * hi.SIZE)].any()
@@ -869,3 +874,22 @@ def test_a_file_saved_while_loading_opens_idle(ext, scene, tmp_path):
     p = bpy.context.scene.raycast
     assert (p.loading, p.load_progress, p.rendering, p.render_progress) == (False, 0, False, 0)
     assert not ld.jobs and bpy.ops.raycast.open_volume.poll()
+
+
+def test_histogram_draws_the_tables_opacity_as_a_curve_in_its_colours(ext):
+    hi = mod(ext, "histogram_image")
+    rc = ext.rc
+    # alpha rises linearly from 0 to 1, red throughout
+    tf = rc.TransferFunction([(0.0, (1, 0, 0, 0)), (1.0, (1, 0, 0, 1))])
+    hist = rc.histogram(rc.Volume(np.zeros((2, 2, 2), np.uint8)), bins=hi.SIZE)
+    px = hi.histogram_pixels(hist, size=hi.SIZE, tf=tf)
+    half = hi.SIZE // 2
+    room = half - 1 - hi.HEADROOM
+    for x in (0, 64, 128, 255):
+        a = x / (hi.SIZE - 1)
+        y = (half - 2) - round(a * (room - 1))
+        for top in (0, half):
+            # the table's colour, lightened: 0.35 + 0.65 (1, 0, 0)
+            np.testing.assert_allclose(px[top + y, x], (1.0, 0.35, 0.35, 1.0), atol=1e-6)
+    # alpha 0 at the bottom row of the bars, alpha 1 at their top
+    assert (half - 2) - round(1.0 * (room - 1)) == hi.HEADROOM
