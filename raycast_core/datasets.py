@@ -532,7 +532,11 @@ def load(name, **params):
             return load_volume(vol.path, **params)
     if key == "bucky":
         return buckyball(**params)
-    raise ValueError(f"unknown dataset {name!r}; known: {', '.join(names())}")
+    folder = _default_data_dir()
+    where = (f"local volumes are read from {folder}" if folder.is_dir() else
+             f"no local volumes: {folder} does not exist (set RAYCAST_DATA to a folder of "
+             f"raw files with JSON sidecars)")
+    raise ValueError(f"unknown dataset {name!r}; known: {', '.join(names())}; {where}")
 
 
 def recommended_transfer_function(name):
