@@ -477,7 +477,8 @@ LEGEND = (
     ("d", "density of the sample"),
     ("c & o", "colour and opacity of the sample, from the transfer function (accumulate "
               "with opacity correction: o corrected for the sample distance)"),
-    ("C", "composited colour"),
+    ("C", "composited colour, premultiplied by O (average, maximum, first: f.rgb x f.a), so "
+          "the pixel is C + (1 - O) x background"),
     ("O", "composited opacity"),
     ("T", "termination: when true, later samples no longer change C and O"),
     ("X", "opacity cutoff value"),
