@@ -31,7 +31,7 @@ __all__ = ["update_scene", "setup_scene", "select_pixel", "selected_records", "f
            "dataset_changed", "selection_changed", "volume_toggled", "table_changed",
            "table_replaced", "use_volume_file", "apply_recommended_transfer_function",
            "trilinear_changed", "selected_trilinear", "sample_selected", "highlighted_sample",
-           "lattice_stride", "LATTICE_CELLS",
+           "lattice_stride", "LATTICE_CELLS", "recast_after_undo",
            "suspended", "is_suspended", "timing", "is_set_up", "register", "unregister"]
 
 _STATES = {}
@@ -39,6 +39,8 @@ _suspend = 0
 _busy = False
 #: Above this many samples the spheres get fewer faces (the viewport stays responsive).
 MANY_SAMPLES = 20000
+#: The dataset a scene falls back to when its stored one is unknown.
+DEFAULT_DATASET = "buckyball"
 #: The voxel lattice draws at most this many cells along the grid's longest side.
 LATTICE_CELLS = 32
 
@@ -177,6 +179,7 @@ def update_scene(scene, raise_errors=False):
             _sync_render_aspect(scene, W, H)
             state.resolution = (W, H)
         state.frame = frame
+        _clamp_table_page(scene)
         state.transform_key = _transform_key(objs)
         state.good_source = _source(props)
         state.timing = {"load": t_load - t0, "cast": t_cast - t_load,
@@ -490,6 +493,19 @@ def _apply_selection(scene):
             print(f"Virtual Ray Caster: the render preview could not be written: {exc}")
 
 
+def _clamp_table_page(scene):
+    """Keep the Ray Calculation table's page within the selected ray's pages (a recast can
+    shorten the ray: another method, a larger sample distance)."""
+    props = scene.raycast
+    rec = ray_calc.record_of_selection(cached_selected_records(scene), props.selected_sub_ray)
+    if rec is None or not props.ray_table_page:
+        return
+    last = ray_calc.page_count(len(rec.table()), props.ray_table_rows) - 1
+    if props.ray_table_page > last:
+        with suspended():
+            props.ray_table_page = last
+
+
 def trilinear_changed(scene):
     if _suspend:
         return
@@ -627,6 +643,15 @@ def _on_load_post(*_args):
     for job in loader.jobs.values():
         job.cancel()
     loader.jobs.clear()
+    unknown = []
+    for scene in bpy.data.scenes:
+        p = getattr(scene, "raycast", None)
+        if p is not None and p.dataset == "":
+            # a stored value that names no item (a file of an add-on whose values were
+            # rounded by the menu, or a dataset since removed): the default, said aloud
+            with suspended():
+                p.dataset = DEFAULT_DATASET
+            unknown.append(p)
     for scene in bpy.data.scenes:  # saved while loading or rendering: not any more
         p = getattr(scene, "raycast", None)
         if p is not None and (p.loading or p.rendering or p.load_progress or p.render_progress):
@@ -644,6 +669,9 @@ def _on_load_post(*_args):
                 scene.view_layers[0].update()
             sc.upgrade_node_groups(scene)   # a file of an older version of the add-on
             update_scene(scene)
+    for p in unknown:
+        _report(p, RuntimeError(f"the file's voxel grid is not one this add-on knows; showing "
+                                f"{DEFAULT_DATASET} (choose another in the Voxel Grid panel)"))
 
 
 @persistent
@@ -652,14 +680,24 @@ def _on_save_pre(*_args):
     # recast on load (a whole render): pack it into the file, as it is now
     img = preview_image.find_image("render")
     if img is not None and img.has_data and img.size[0] > 0:
-        img.pack()
+        preview_image.pack(img)
 
 
 @persistent
 def _on_undo(*_args):
-    # undo restored older geometry and settings: recast from them when next asked
+    # undo restored older geometry and settings: recast from them, from the event loop
+    # (the Ray Calculation panel, the sample count and the preview need a cast frame)
     _STATES.clear()
     ramp_sync.forget()
+    _later(recast_after_undo)
+
+
+def recast_after_undo():
+    """Recast every set-up scene (after an undo or redo; the timer runs it once)."""
+    for scene in bpy.data.scenes:
+        if hasattr(scene, "raycast") and is_set_up(scene) and _state(scene).frame is None:
+            update_scene(scene)
+    return None
 
 
 _HANDLERS = ((bpy.app.handlers.depsgraph_update_post, _on_depsgraph_update),

@@ -9,6 +9,7 @@ from bpy.props import IntProperty
 
 from . import colors
 from . import live
+from . import scene as scene_module
 
 __all__ = ["RAYCAST_OT_setup_scene", "RAYCAST_OT_select_pixel", "RAYCAST_OT_update", "classes"]
 
@@ -53,10 +54,13 @@ class RAYCAST_OT_setup_scene(bpy.types.Operator):
             return {"CANCELLED"}
         _show_colours_in_solid_mode(context)
         changed = colors.use_standard_view(context.scene)  # at set-up only, never on updates
+        cube = scene_module.hide_default_cube(context.scene)
         t = live.timing(context.scene)
+        note = (f"; hid the default {cube.name!r}, which sat where the grid box is (the eye in "
+                "the Outliner shows it again)") if cube is not None else ""
         self.report({"INFO"}, f"Ray casting scene ready: {len(objs)} objects, "
                               f"{t.get('rays', 0)} rays, {t.get('samples', 0)} samples; "
-                              f"{_view_note(changed)}")
+                              f"{_view_note(changed)}{note}")
         return {"FINISHED"}
 
 

@@ -47,6 +47,13 @@ def _labels(layout, text, context, icon="NONE", inset=0):
     return col
 
 
+def _size(nbytes):
+    """A file or array size for a label: KB below a megabyte (a 32^3 grid is 32 KB)."""
+    if nbytes < 2 ** 20:
+        return f"{nbytes / 2 ** 10:.0f} KB"
+    return f"{nbytes / 2 ** 20:.1f} MB"
+
+
 def _icon_scale(context):
     return max(4.0, min(20.0, (_width(context) - 30) / 20.0))
 
@@ -82,7 +89,7 @@ class RAYCAST_MT_local_volumes(bpy.types.Menu):
             return
         for lv in found:
             nx, ny, nz = lv.dims
-            text = f"{lv.name}  ({nx} x {ny} x {nz} {lv.dtype}, {lv.nbytes / 2 ** 20:.1f} MB)"
+            text = f"{lv.name}  ({nx} x {ny} x {nz} {lv.dtype}, {_size(lv.nbytes)})"
             op = layout.operator("raycast.open_volume", text=text, icon="VOLUME_DATA")
             op.filepath = str(lv.path)
 
@@ -131,7 +138,7 @@ class RAYCAST_PT_voxel_grid(_Panel, bpy.types.Panel):
             name = vol.name or (os.path.basename(p.filepath) if p.dataset == "FILE" else p.dataset)
             col.label(text=f"{name}", icon="VOLUME_DATA")
             col.label(text=f"Dimensions: {nx} x {ny} x {nz} voxels")
-            col.label(text=f"Data type: {vol.dtype}  ({vol.nbytes / 2 ** 20:.1f} MB)")
+            col.label(text=f"Data type: {vol.dtype}  ({_size(vol.nbytes)})")
             sx, sy, sz = (float(v) for v in vol.spacing)
             col.label(text=f"Spacing: {sx:.4g} x {sy:.4g} x {sz:.4g}")
             lo, hi = vol.value_range
@@ -165,7 +172,7 @@ class RAYCAST_PT_ray_casting(_Panel, bpy.types.Panel):
         p = scene.raycast
         layout.label(text="Compositing Method:")
         layout.prop(p, "method", text="")
-        layout.prop(p, "sample_distance", text="Sample Distance", slider=True)
+        layout.prop(p, "sample_distance", text="Distance Between Samples", slider=True)
         samples = live.timing(scene).get("samples", 0)
         if samples > live.MANY_SAMPLES:
             col = layout.column(align=True)
@@ -213,7 +220,8 @@ class RAYCAST_PT_ray_casting(_Panel, bpy.types.Panel):
         elif p.method == "maximum":
             box.prop(p, "exact_maximum")
         elif p.method == "first":
-            box.prop(p, "hit_refinement")
+            box.label(text="Hit Refinement:")
+            box.prop(p, "hit_refinement", text="")
         box.prop(p, "jitter")
         layout.label(text="Pixel Screen:")
         row = layout.row(align=True)

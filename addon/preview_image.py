@@ -109,11 +109,21 @@ def write_preview(scene, frame):
 def write_render(pixels):
     """Put a rendered (H, W, 4) image (row 0 at the top) into the "Ray Casting Render" image.
 
-    It is kept with the file (a fake user; saving packs its pixels, see ``live``)."""
+    It is kept with the file: a fake user, and its pixels packed at once (a generated
+    image's pixels are not saved, and a buffer Blender freed could not be packed later;
+    saving packs it again, see ``live``)."""
     px = np.clip(np.asarray(pixels, np.float32), 0.0, 1.0)
     img = write_image(RENDER_NAME, "render", px)
     img.use_fake_user = True
+    pack(img)
     return img
+
+
+def pack(img):
+    """Pack an image's pixels into the .blend, unless they are packed already: packing a
+    packed, unchanged image again reads its (empty) file path and drops the packed pixels."""
+    if img.packed_file is None or img.is_dirty:
+        img.pack()
 
 
 def resolve_path(path):

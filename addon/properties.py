@@ -26,16 +26,24 @@ PATH_OPTIONS = {"ANIMATABLE"} | ({"PATH_SUPPORTS_BLEND_RELATIVE"}
 
 
 def _stable_id(identifier):
-    # enum values are what .blend files store: derive them from the name, not the order
-    return zlib.crc32(identifier.encode()) & 0x7FFFFFFF
+    # enum values are what .blend files store: derive them from the name, not the order;
+    # below 2^24, because Blender's menus pass an item's value through a float32 (a 31-bit
+    # value came back rounded, matching no item: the menu could not change the dataset)
+    return zlib.crc32(identifier.encode()) & 0xFFFFFF
+
+
+def _label(name):
+    return " ".join("CT" if w == "ct" else w.title() for w in name.split("_"))
 
 
 def _dataset_items():
     names = rc.datasets.names(include_local=False)
-    items = [(n, n.replace("_", " ").title(), f"The built-in {n.replace('_', ' ')} volume",
-              _stable_id(n)) for n in names]
+    items = [(n, _label(n), f"The built-in {n.replace('_', ' ')} volume", _stable_id(n))
+             for n in names]
     items.append(("FILE", "From File", "A volume file (.raw, .raw.gz, .npy, .vdb) named by "
                   "File Path", _stable_id("FILE")))
+    if len({i[3] for i in items}) != len(items):
+        raise RuntimeError("two dataset names share an enum value: change _stable_id")
     return items
 
 

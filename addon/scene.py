@@ -24,7 +24,7 @@ from . import nodes
 __all__ = ["COLLECTION_NAME", "ROLES", "find_object", "find_collection", "setup_objects",
            "write_grid", "write_rays", "write_samples", "write_screen", "set_modifier_inputs",
            "modifier", "COLORS_KEY", "colors_outdated", "ensure_trilinear_object",
-           "upgrade_node_groups", "write_lattice",
+           "upgrade_node_groups", "write_lattice", "hide_default_cube",
            "write_trilinear"]
 
 COLLECTION_NAME = "Ray Casting"
@@ -368,4 +368,25 @@ def write_lattice(scene, segments, cell_size):
     geo.write_attribute(mesh, "radius", np.full(n, radius, np.float32), "POINT", "FLOAT")
     _mark_linear(mesh)
     mesh.update()
+    return ob
+
+
+def hide_default_cube(scene):
+    """Hide Blender's default Cube when it sits where the grid box goes (the origin, 2 units
+    wide: it would hide the samples and look like the grid). Hidden, not deleted: the eye
+    in the Outliner brings it back. Returns the cube hidden, or None."""
+    ob = scene.objects.get("Cube")
+    if (ob is None or ob.type != "MESH" or ob.get("raycast_role") or ob.hide_render
+            or len(ob.data.vertices) != 8 or ob.parent is not None):
+        return None
+    if not np.allclose(np.array(ob.matrix_world), np.eye(4), atol=1e-6):
+        return None
+    v = geo.read_attribute(ob.data, "position")
+    if not np.allclose(np.abs(v), 1.0, atol=1e-6):
+        return None
+    try:
+        ob.hide_set(True)
+    except RuntimeError:   # not in the active view layer
+        ob.hide_viewport = True
+    ob.hide_render = True
     return ob

@@ -163,7 +163,8 @@ STEPS = (
          "Image Editor. Fly to Virtual Camera looks through the camera.",
          "Press Render Image (Render panel).", _rendered),
     Step("Voxel Grids",
-         "The grey box is the voxel grid. It holds one density per voxel, from 0 (empty) to "
+         "The box (drawn as a wireframe in Solid mode, see-through grey in Material Preview) "
+         "is the voxel grid. It holds one density per voxel, from 0 (empty) to "
          "1 (dense); each voxel fills a small box-shaped cell and its value sits at the "
          "cell's centre. The box keeps the grid's proportions (its longest side is 2 units). "
          "Move, rotate or scale it (G, R, S) and the rays are cast again. What is inside can "
@@ -222,7 +223,8 @@ STEPS = (
          "and O the composited colour and opacity after n samples (C_0 = 0, O_0 = 0), f the "
          "transfer function, T the termination, X the opacity cutoff and Y the density "
          "matching value. Show Opacity draws rays and samples as transparent as they are, so "
-         "you see which samples count.",
+         "you see which samples count (in Material Preview shading: Solid mode draws the "
+         "colours without their opacity).",
          "Turn on Show Opacity (Ray Casting panel).", _show_opacity),
     Step("Accumulate",
          "C_n = C_(n-1) + (1 - O_(n-1)) o_n c_n and O_n = O_(n-1) + (1 - O_(n-1)) o_n: each "
@@ -259,8 +261,8 @@ STEPS = (
          "layers, Average a soft X-ray, Maximum the densest parts, First a surface.",
          "Change the Compositing Method.", _changed("method")),
     Step("Select a Ray and Read its Calculation",
-         "Click a pixel of the render preview in an Image Editor (Open Image > Render "
-         "Preview), or type its row and column in the Render panel. Its ray is highlighted "
+         "Click a pixel of the render preview in an Image Editor (Render panel: Open "
+         "Preview in Image Editor), or type its row and column in the Render panel. Its ray is highlighted "
          "and the Ray Calculation panel shows the legend, the method's formulas and a table "
          "with a row per sample: n, the density d, the sample's c & o, and C and O after it. "
          "A Ray Termination row marks where T became true; after it C and O no longer "

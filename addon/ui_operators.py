@@ -828,8 +828,9 @@ class RAYCAST_OT_ray_table_page(bpy.types.Operator):
                                            props.selected_sub_ray)
         n = len(rec.table()) if rec is not None else 0
         pages = ray_calc.page_count(n, props.ray_table_rows)
-        page = {"FIRST": 0, "PREVIOUS": props.ray_table_page - 1,
-                "NEXT": props.ray_table_page + 1, "LAST": pages - 1}[self.direction]
+        shown = min(props.ray_table_page, pages - 1)   # the page the panel shows
+        page = {"FIRST": 0, "PREVIOUS": shown - 1, "NEXT": shown + 1,
+                "LAST": pages - 1}[self.direction]
         props.ray_table_page = max(0, min(page, pages - 1))
         return {"FINISHED"}
 

@@ -306,3 +306,58 @@ def test_a_file_saved_by_an_older_add_on_gets_its_node_groups_rebuilt_on_load(ex
     item = next(i for i in md.node_group.interface.items_tree if i.name == "Material")
     assert md[item.identifier] == ext.nodes.ensure_material("samples")
     assert len([g for g in bpy.data.node_groups if g.get("raycast_role") == "samples"]) == 1
+
+
+def test_dataset_menu_values_survive_blenders_float32_menu_round_trip(ext):
+    # Blender's menus pass an item's value through a float32: a value above 2^24 came back
+    # rounded, matching no item, and the menu could not change the dataset
+    items = bpy.types.Scene.bl_rna.properties["raycast"].fixed_type.properties[
+        "dataset"].enum_items
+    values = [i.value for i in items]
+    assert len(set(values)) == len(values)
+    for v in values:
+        assert float(np.float32(v)) == v, v
+    assert items["ct_phantom"].name == "CT Phantom"
+
+
+def test_a_file_with_an_unknown_dataset_value_falls_back_and_says_so(ext, scene, tmp_path):
+    p = scene.raycast
+    p["dataset"] = 233409888          # a value that names no item (as the menu's rounding gave)
+    assert p.dataset == ""
+    path = str(tmp_path / "unknown.blend")
+    bpy.ops.wm.save_as_mainfile(filepath=path)
+    bpy.ops.wm.read_homefile(use_empty=True)
+    bpy.ops.wm.open_mainfile(filepath=path)
+    p = bpy.context.scene.raycast
+    assert p.dataset == "buckyball"
+    assert "not one this add-on knows; showing buckyball" in p.last_error
+    assert ext.live.frame(bpy.context.scene) is not None          # and it casts
+
+
+def test_a_rendered_image_is_packed_as_soon_as_it_is_rendered(ext, scene):
+    # packed at once, the pixels no longer depend on Blender keeping a generated image's
+    # buffer until the file is saved
+    ops = importlib.import_module(f"{ext.name}.ui_operators")
+    pv = importlib.import_module(f"{ext.name}.preview_image")
+    ops.render_to_image(scene, 16, 12)
+    img = pv.find_image("render")
+    assert img.packed_file is not None
+    ops.render_to_image(scene, 20, 10)                  # a new render replaces the packed one
+    img = pv.find_image("render")
+    assert tuple(img.size) == (20, 10) and img.packed_file is not None
+
+
+def test_saving_twice_keeps_the_rendered_image(ext, scene, tmp_path):
+    # packing an image that is packed and unchanged again dropped its pixels: the second
+    # save of a file lost the render (seen in the real GUI)
+    ops = importlib.import_module(f"{ext.name}.ui_operators")
+    pv = importlib.import_module(f"{ext.name}.preview_image")
+    ops.render_to_image(scene, 16, 12)
+    path = str(tmp_path / "twice.blend")
+    bpy.ops.wm.save_as_mainfile(filepath=path)
+    bpy.ops.wm.save_as_mainfile(filepath=path)
+    assert pv.find_image("render").packed_file is not None
+    bpy.ops.wm.read_homefile(use_empty=True)
+    bpy.ops.wm.open_mainfile(filepath=path)
+    img = pv.find_image("render")
+    assert tuple(img.size) == (16, 12) and img.has_data

@@ -310,3 +310,50 @@ def _socket(ob, name):
         if getattr(item, "in_out", None) == "INPUT" and item.name == name:
             return item.identifier
     raise KeyError(name)
+
+
+def test_after_an_undo_the_scene_is_recast_so_the_ray_calculation_keeps_its_ray(ext, scene,
+                                                                            monkeypatch):
+    import ui_recorder as ui
+    p = scene.raycast
+    bpy.ops.raycast.select_pixel(row=3, col=4)
+    later = []
+    monkeypatch.setattr(ext.live, "_later", later.append)
+    ext.live._on_undo()                                    # what Blender's undo_post calls
+    assert ext.live.cached_frame(scene) is None            # undo's data: the cast is stale
+    assert later == [ext.live.recast_after_undo]           # ... and is redone from a timer
+    assert later[0]() is None                              # (once)
+    assert ext.live.cached_frame(scene) is not None
+    assert (p.selected_row, p.selected_col) == (3, 4)
+    r = ui.draw(ext.package.panels.RAYCAST_PT_ray_calculation, width=400)
+    assert "Pixel: row 3, column 4" in r.texts()
+
+
+def test_a_shorter_ray_after_a_recast_keeps_the_table_page_within_its_pages(ext, scene):
+    p = scene.raycast
+    p.sample_distance = 0.02
+    p.opacity_cutoff = 1.0
+    frame = ext.live.frame(scene)
+    i = max(range(len(frame.records)), key=lambda k: len(frame.records[k]))
+    bpy.ops.raycast.select_pixel(row=i // p.screen_width, col=i % p.screen_width)
+    p.ray_table_rows = 12
+    bpy.ops.raycast.ray_table_page(direction="LAST")
+    assert p.ray_table_page >= 3
+    p.sample_distance = 0.2                    # the same ray, far fewer rows
+    rows = len(ext.live.selected_records(scene)[0].table())
+    last = ext.package.ray_calc.page_count(rows, 12) - 1
+    assert p.ray_table_page == last
+    bpy.ops.raycast.ray_table_page(direction="PREVIOUS")
+    assert p.ray_table_page == max(0, last - 1)
+
+
+def test_previous_steps_back_from_the_page_shown(ext, scene):
+    p = scene.raycast
+    frame = ext.live.frame(scene)
+    i = next(k for k, r in enumerate(frame.records) if len(r) > 5)
+    bpy.ops.raycast.select_pixel(row=i // p.screen_width, col=i % p.screen_width)
+    with ext.live.suspended():
+        p.ray_table_page = 9                   # past the end (a stale page)
+    bpy.ops.raycast.ray_table_page(direction="PREVIOUS")
+    pages = ext.package.ray_calc.page_count(len(frame.records[i].table()), p.ray_table_rows)
+    assert p.ray_table_page == max(0, pages - 2)

@@ -248,3 +248,23 @@ def test_update_operator_recasts(ext, scene):
     assert ext.live.frame(scene) is not before
     bpy.ops.wm.read_homefile(use_empty=True)
     assert not bpy.ops.raycast.update.poll()  # nothing to update in an empty scene
+
+
+def test_set_up_hides_the_default_cube_that_sits_where_the_grid_box_goes(ext):
+    bpy.ops.wm.read_homefile(use_empty=False, use_factory_startup=True)   # Cube, Camera, Light
+    scene = bpy.context.scene
+    cube = scene.objects["Cube"]
+    assert bpy.ops.raycast.setup_scene() == {"FINISHED"}
+    assert cube.hide_get() and cube.hide_render
+    assert cube.name in bpy.data.objects                      # hidden, not deleted
+    assert not scene.objects["Light"].hide_get()
+
+
+def test_set_up_leaves_a_moved_cube_alone(ext):
+    bpy.ops.wm.read_homefile(use_empty=False, use_factory_startup=True)
+    scene = bpy.context.scene
+    cube = scene.objects["Cube"]
+    cube.location.x = 3.0
+    bpy.context.view_layer.update()
+    assert bpy.ops.raycast.setup_scene() == {"FINISHED"}
+    assert not cube.hide_get() and not cube.hide_render
