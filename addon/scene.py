@@ -338,8 +338,8 @@ _LATTICE_GREY = (0.75, 0.75, 0.75, 0.6)
 def write_lattice(scene, segments, cell_size):
     """Draw the voxel lattice: ``segments`` (M, 2, 3) world lines, or None to empty it.
 
-    The viewport draws the mesh's edges as thin lines (the modifier is off there); renders
-    get tubes about 3% of a drawn cell (``cell_size``, world units) thick.
+    Drawn as light grey tubes about 4% of a drawn cell (``cell_size``, world units) thick,
+    in the viewport and in renders (a mesh's bare edges would be drawn black in Solid mode).
     """
     ob = find_object(scene, "lattice")
     if segments is None:
@@ -352,8 +352,7 @@ def write_lattice(scene, segments, cell_size):
         mesh.materials.append(nodes.ensure_material("samples"))
         ob = _new_object(_ensure_collection(scene), "Voxel Lattice", mesh, "lattice")
         ob.hide_select = True   # clicks go through it to the rays and the grid box
-    md = _ensure_modifier(ob, nodes.ensure_lines_group())
-    md.show_viewport = False
+    _ensure_modifier(ob, nodes.ensure_lines_group())
     set_modifier_inputs(ob, {"Material": nodes.ensure_material("samples")})
     seg = np.asarray(segments, np.float64).reshape(-1, 2, 3)
     mesh = ob.data
@@ -364,7 +363,7 @@ def write_lattice(scene, segments, cell_size):
                         "FLOAT_COLOR")
     geo.set_active_color(mesh, nodes.COLOR_ATTRIBUTE)
     geo.write_attribute(mesh, "raycast_radius", np.zeros(n, np.float32), "POINT", "FLOAT")
-    radius = float(np.clip(0.03 * cell_size, 0.0005, 0.004))
+    radius = float(np.clip(0.02 * cell_size, 0.0005, 0.004))
     geo.write_attribute(mesh, "radius", np.full(n, radius, np.float32), "POINT", "FLOAT")
     _mark_linear(mesh)
     mesh.update()

@@ -67,14 +67,12 @@ def test_switching_the_lattice_off_empties_it_and_makes_no_new_datablocks(ext, s
     assert len(_lattice(scene).data.vertices) == 0
 
 
-def test_renders_get_the_lattice_as_tubes_the_viewport_as_lines(ext, scene):
+def test_the_lattice_is_drawn_as_light_tubes(ext, scene):
     scene.raycast.voxel_lattice = "FACES"
     ob = _lattice(scene)
     md = ext.scene.modifier(ob)
-    assert md.show_render and not md.show_viewport          # the viewport draws the edges
-    md.show_viewport = True                                 # evaluate what a render gets
-    try:
-        geom = evaluated(ob)
-        assert len(geom.mesh.vertices) == 16 * len(ob.data.edges)   # 2 rings of 8 per line
-    finally:
-        md.show_viewport = False
+    assert md.show_render and md.show_viewport
+    geom = evaluated(ob)
+    assert len(geom.mesh.vertices) == 16 * len(ob.data.edges)   # 2 rings of 8 per line
+    colour = attr(geom.mesh, "raycast_color")
+    assert (colour[:, :3] > 0.4).all()                          # light grey, never black
