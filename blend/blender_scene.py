@@ -15,7 +15,8 @@ FIGURE_VIEW = ((4.6, -6.2, 2.8), (0.0, -1.9, 0.0))
 PROP_NAMES = ("method", "sample_distance", "opacity_cutoff", "density_matching_value",
               "early_ray_termination", "opacity_correction", "reference_distance",
               "supersampling", "show_opacity", "hide_no_hit_rays", "screen_width",
-              "screen_height")
+              "screen_height", "voxel_lattice", "show_trilinear", "shading", "ambient",
+              "hit_refinement")
 
 
 def eevee_engine(bpy):
@@ -41,7 +42,7 @@ class FigureScene:
 
     def __init__(self, bpy, engine="workbench", size=480):
         self.bpy = bpy
-        _blender.enable_addon()
+        self.package = _blender.enable_addon()
         # a scene of its own: the start-up file's cube, light and camera would be in view
         bpy.ops.wm.read_homefile(use_empty=True)
         self.scene = bpy.context.scene
@@ -80,6 +81,27 @@ class FigureScene:
                 self.bpy.ops.raycast.update()
         if p.last_error:
             raise RuntimeError(f"the add-on reported: {p.last_error}")
+        if "selected_pixel" in ov:
+            row, col = ov["selected_pixel"]
+            with self.bpy.context.temp_override(scene=self.scene):
+                self.bpy.ops.raycast.select_pixel(row=row, col=col)
+        if "selected_sample" in ov:
+            n = ov["selected_sample"]
+            if n == "densest":   # the selected ray's densest sample: its cell is coloured
+                import importlib
+                live = importlib.import_module(self.package + ".live")
+                recs = live.selected_records(self.scene)
+                if not recs or not len(recs[0]):
+                    raise RuntimeError("selected_sample 'densest' needs a selected pixel "
+                                       "whose ray has samples")
+                n = int(recs[0].densities.argmax()) + 1
+            p.selected_sample = n
+
+    def trilinear(self):
+        """``(breakdown, n)`` of the selected sample (the add-on's), or None."""
+        import importlib
+        live = importlib.import_module(self.package + ".live")
+        return live.selected_trilinear(self.scene)
 
     def _local(self):
         import raycast_core as rc
@@ -111,11 +133,18 @@ class FigureScene:
         return self.view
 
     def render(self, path, dataset=None, file_path=None, overrides=None):
-        """Configure, then render the scene from the figure camera to ``path`` (PNG)."""
+        """Configure, then render the scene from the figure camera to ``path`` (PNG).
+
+        ``overrides["view"] == "trilinear"`` frames the selected sample's trilinear cell
+        instead of the whole scene (from the figure view's direction)."""
         self.configure(dataset, file_path, overrides)
         scene = self.scene
         previous = scene.camera
-        scene.camera = self._figure_camera()
+        view = self._figure_camera()
+        placed = (view.location.copy(), view.rotation_euler.copy(), view.data.clip_start)
+        if (overrides or {}).get("view") == "trilinear":
+            self._frame_cell(view)
+        scene.camera = view
         r = scene.render
         r.engine = self.engine
         r.resolution_x, r.resolution_y = self.size, int(self.size * 0.75)
@@ -148,10 +177,27 @@ class FigureScene:
             self.bpy.ops.render.render(write_still=True)
         finally:
             scene.camera = previous
+            view.location, view.rotation_euler, view.data.clip_start = placed
             grid.modifiers.remove(wire)
             grid.display_type = display
             grid.data.color_attributes.remove(edge_color)
         return path
+
+    def _frame_cell(self, view):
+        """Put the figure camera close to the selected sample's trilinear cell."""
+        from mathutils import Vector
+        got = self.trilinear()
+        if got is None:
+            raise RuntimeError("the trilinear figure needs a selected pixel whose ray has "
+                               "samples, and a selected sample")
+        b = got[0]
+        centre = Vector(b.voxel_positions.mean(axis=0))
+        size = (Vector(b.voxel_positions.max(axis=0)) - Vector(b.voxel_positions.min(axis=0)))
+        (px, py, pz), target = FIGURE_VIEW
+        back = (Vector((px, py, pz)) - Vector(target)).normalized()
+        view.location = centre + back * 3.2 * size.length
+        view.rotation_euler = (centre - view.location).to_track_quat("-Z", "Y").to_euler()
+        view.data.clip_start = 0.001
 
     def save(self, path):
         """Save the scene as a .blend (the figure camera removed)."""

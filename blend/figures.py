@@ -4,7 +4,9 @@
     blender -b -P blend/figures.py -- --out DIR ...
 
 Figures (numbers as in van der Wal's thesis): 4 the datasets with their
-recommended tables; 11 the four compositing methods; 12 the smallest against
+recommended tables; "trilinear" (the selected sample's cell, zoomed, with its numbers in
+a .txt) and "lattice" (the voxel lattice), the thesis's future work, Blender renders only;
+"shading" (first flat and shaded); 11 the four compositing methods; 12 the smallest against
 the largest sample distance; 13 two density matching values (the thesis's Hazelnut 0.35
 and 0.43; the real Engine 0.3 and 0.6, the phantom 150/255 and 220/255, where its table
 shows the surfaces); 14
@@ -60,6 +62,19 @@ def figures(main_dataset=None):
     out = [("fig04", "The voxel grids with their recommended tables (accumulate, 0.1)", None,
             [(name, {"dataset": name, "method": "accumulate", "sample_distance": 0.1})
              for name in datasets])]
+    # the thesis's future work, for slides: Blender renders only (no core image)
+    out.append(("trilinear", "Trilinear interpolation of one sample (the selected sample's "
+                "cell, its 8 voxels and 7 lerps)", bucky,
+                [("the densest sample of pixel (4, 3)", {"method": "accumulate",
+                                                         "sample_distance": 0.02,
+                                                "selected_pixel": (4, 3),
+                                                "selected_sample": "densest",
+                                                "show_trilinear": True, "view": "trilinear",
+                                                "blender_only": True})]))
+    out.append(("lattice", "The voxel structure: the lattice on the grid's faces", bucky,
+                [("voxel lattice on the faces", {"method": "accumulate", "sample_distance": 0.1,
+                                                 "voxel_lattice": "FACES",
+                                                 "blender_only": True})]))
     # the thesis's Y values (Hazelnut 0.35 and 0.43) map to clear or faint colours in these
     # grids' tables, where first's f(Y) is as faint: Y where each grid's table shows a surface
     y11, y13 = {"engine": (0.43, (0.3, 0.6)),
@@ -72,6 +87,10 @@ def figures(main_dataset=None):
     out.append(("fig13", "Density matching value (first)", engine,
                 [(f"density matching {y}", {**base, "method": "first",
                                             "density_matching_value": y}) for y in y13]))
+    out.append(("shading", "First without and with shading", engine,
+                [(f"shading {v}", {**base, "method": "first", "density_matching_value": y11,
+                                   "hit_refinement": "bisect", "sample_distance": 0.02,
+                                   "shading": v}) for v in (False, True)]))
     out.append(("fig14", "Opacity cutoff (accumulate)", engine,
                 [(f"opacity cutoff {x}", {**base, "opacity_cutoff": x, "sample_distance": 0.02,
                                           "early_ray_termination": True})
@@ -110,6 +129,8 @@ def core_images(figs, out, size, volume_cache, file_volume=None, log=print):
     rows = []
     for fig_id, title, dataset, panels in figs:
         for i, (label, ov) in enumerate(panels):
+            if ov.get("blender_only"):
+                continue
             name = ov.get("dataset", dataset)
             vol = file_volume if (file_volume is not None and fig_id != "fig04") else None
             if vol is None:
@@ -162,6 +183,14 @@ def blender_images(figs, out, size, engine, file_path=None, log=print):
                          _describe(name, ov)))
             log(f"[{fig_id}] {label}: Blender render {path.name} "
                 f"({time.perf_counter() - t0:.1f} s)")
+            if ov.get("show_trilinear"):
+                b, n = fs.trilinear()
+                text = out / f"{fig_id}_{i}.txt"
+                text.write_text(f"Trilinear interpolation of sample {n} of pixel "
+                                f"{tuple(ov['selected_pixel'])} ({label})\n\n"
+                                + "\n".join(b.lines()) + "\n", encoding="utf-8")
+                rows.append((fig_id, title, label, text.name, "text (its numbers)",
+                             _describe(name, ov)))
     return rows
 
 

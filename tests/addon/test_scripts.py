@@ -91,3 +91,22 @@ def test_figures_without_blender_writes_the_core_images_and_an_index(tmp_path):
         row = next(line for line in index.splitlines() if f"(fig11_{i}_core.png)" in line)
         assert f"| {method} |" in row and f"method {method}" in row and "buckyball" in row
     assert (out / "contact_sheet.png").is_file()
+
+
+def test_figures_renders_the_trilinear_cell_with_its_numbers_and_the_lattice(tmp_path):
+    out = tmp_path / "figs"
+    r = run_script("figures.py", "--out", out, "--only", "trilinear", "lattice",
+                   "--blender-size", "64", "--size", "16", "--dataset", "buckyball",
+                   cwd=tmp_path)
+    assert r.returncode == 0, r.stderr
+    # Blender renders only (no core image), and the cell's numbers as text
+    assert sorted(p.name for p in out.glob("*.png") if p.name != "contact_sheet.png") == [
+        "lattice_0_blender.png", "trilinear_0_blender.png"]
+    text = (out / "trilinear_0.txt").read_text()
+    assert text.startswith("Trilinear interpolation of sample ")
+    assert "c00 = d000 + fx (d100 - d000) = " in text and "d = c0 + fz (c1 - c0) = " in text
+    # the densest sample of its ray: a density well above the empty space around the atoms
+    d = float(text.strip().splitlines()[-1].rsplit("=", 1)[1])
+    assert d > 0.3
+    index = (out / "index.md").read_text()
+    assert "(trilinear_0.txt)" in index and "(lattice_0_blender.png)" in index
