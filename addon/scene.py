@@ -272,36 +272,54 @@ def write_screen(ob, corners, pixel_colors, rows, cols):
     mesh.update()
 
 
-def ensure_trilinear_object(scene):
-    """The Trilinear Cell object (made on first use, in the "Ray Casting" collection)."""
-    ob = find_object(scene, "trilinear")
+def _ensure_lines_object(scene, role, name):
+    """The role's object drawn by the lines-and-spheres group (made on first use, in the
+    "Ray Casting" collection; clicks go through it to the rays and the grid box)."""
+    ob = find_object(scene, role)
     if ob is None:
-        mesh = bpy.data.meshes.new("Trilinear Cell")
+        mesh = bpy.data.meshes.new(name)
         mesh.materials.append(nodes.ensure_material("samples"))
-        ob = _new_object(_ensure_collection(scene), "Trilinear Cell", mesh, "trilinear")
-        ob.hide_select = True   # clicks go through it to the rays and the grid box
+        ob = _new_object(_ensure_collection(scene), name, mesh, role)
+        ob.hide_select = True
     _ensure_modifier(ob, nodes.ensure_lines_group())
     set_modifier_inputs(ob, {"Material": nodes.ensure_material("samples")})
     return ob
 
 
-def write_trilinear(ob, arrays):
-    """Rewrite the Trilinear Cell from :func:`.compute.trilinear_arrays` (None: empty)."""
+def _clear_lines(ob):
+    if ob is not None and len(ob.data.vertices):
+        ob.data.clear_geometry()
+        ob.data.update()
+
+
+def _write_lines(ob, arrays):
+    """Points and edges for the lines-and-spheres group: ``positions``, ``edges``, per point
+    ``color`` (display RGBA), ``sphere_radius`` (0: none) and ``radius`` (tubes), and
+    optionally ``part``."""
     mesh = ob.data
-    if arrays is None:
-        if len(mesh.vertices):
-            mesh.clear_geometry()
-            mesh.update()
-        return
     geo.set_mesh_lines(mesh, arrays["positions"], arrays["edges"])
     geo.write_attribute(mesh, nodes.COLOR_ATTRIBUTE, colors.rgba_to_linear(arrays["color"]),
                         "POINT", "FLOAT_COLOR")
     geo.set_active_color(mesh, nodes.COLOR_ATTRIBUTE)
     geo.write_attribute(mesh, "raycast_radius", arrays["sphere_radius"], "POINT", "FLOAT")
     geo.write_attribute(mesh, "radius", arrays["radius"], "POINT", "FLOAT")
-    geo.write_attribute(mesh, "raycast_part", arrays["part"], "POINT", "INT")
+    if "part" in arrays:
+        geo.write_attribute(mesh, "raycast_part", arrays["part"], "POINT", "INT")
     _mark_linear(mesh)
     mesh.update()
+
+
+def ensure_trilinear_object(scene):
+    """The Trilinear Cell object (made on first use)."""
+    return _ensure_lines_object(scene, "trilinear", "Trilinear Cell")
+
+
+def write_trilinear(ob, arrays):
+    """Rewrite the Trilinear Cell from :func:`.compute.trilinear_arrays` (None: empty)."""
+    if arrays is None:
+        _clear_lines(ob)
+    else:
+        _write_lines(ob, arrays)
 
 
 def upgrade_node_groups(scene):
@@ -338,35 +356,21 @@ _LATTICE_GREY = (0.75, 0.75, 0.75, 0.6)
 def write_lattice(scene, segments, cell_size):
     """Draw the voxel lattice: ``segments`` (M, 2, 3) world lines, or None to empty it.
 
-    Drawn as light grey tubes about 4% of a drawn cell (``cell_size``, world units) thick,
+    Drawn as light grey tubes about 2% of a drawn cell (``cell_size``, world units) thick,
     in the viewport and in renders (a mesh's bare edges would be drawn black in Solid mode).
     """
-    ob = find_object(scene, "lattice")
     if segments is None:
-        if ob is not None and len(ob.data.vertices):
-            ob.data.clear_geometry()
-            ob.data.update()
+        ob = find_object(scene, "lattice")
+        _clear_lines(ob)
         return ob
-    if ob is None:
-        mesh = bpy.data.meshes.new("Voxel Lattice")
-        mesh.materials.append(nodes.ensure_material("samples"))
-        ob = _new_object(_ensure_collection(scene), "Voxel Lattice", mesh, "lattice")
-        ob.hide_select = True   # clicks go through it to the rays and the grid box
-    _ensure_modifier(ob, nodes.ensure_lines_group())
-    set_modifier_inputs(ob, {"Material": nodes.ensure_material("samples")})
-    seg = np.asarray(segments, np.float64).reshape(-1, 2, 3)
-    mesh = ob.data
-    geo.set_mesh_lines(mesh, seg.reshape(-1, 3), np.arange(2 * len(seg)).reshape(-1, 2))
-    n = 2 * len(seg)
-    geo.write_attribute(mesh, nodes.COLOR_ATTRIBUTE,
-                        colors.rgba_to_linear(np.tile(_LATTICE_GREY, (n, 1))), "POINT",
-                        "FLOAT_COLOR")
-    geo.set_active_color(mesh, nodes.COLOR_ATTRIBUTE)
-    geo.write_attribute(mesh, "raycast_radius", np.zeros(n, np.float32), "POINT", "FLOAT")
+    ob = _ensure_lines_object(scene, "lattice", "Voxel Lattice")
+    ends = np.asarray(segments, np.float64).reshape(-1, 3)
+    n = len(ends)
     radius = float(np.clip(0.02 * cell_size, 0.0005, 0.004))
-    geo.write_attribute(mesh, "radius", np.full(n, radius, np.float32), "POINT", "FLOAT")
-    _mark_linear(mesh)
-    mesh.update()
+    _write_lines(ob, {"positions": ends, "edges": np.arange(n).reshape(-1, 2),
+                      "color": np.tile(_LATTICE_GREY, (n, 1)),
+                      "sphere_radius": np.zeros(n, np.float32),
+                      "radius": np.full(n, radius, np.float32)})
     return ob
 
 
