@@ -186,7 +186,7 @@ def update_scene(scene, raise_errors=False):
                         "arrays": t_arrays - t_cast, "write": t_write - t_arrays,
                         "total": time.perf_counter() - t0,
                         "rays": len(frame.records), "samples": len(samples["positions"])}
-        _apply_trilinear(scene)
+        _apply_sample_selection(scene)
         try:
             volume_object.sync_volume(scene, props.show_volume, vol, tf)
         except ImportError:  # no OpenVDB bindings in this Blender
@@ -484,7 +484,7 @@ def _apply_selection(scene):
             props.ray_table_page = 0
         if props.selected_sub_ray:
             props.selected_sub_ray = 0
-    _apply_trilinear(scene)
+    _apply_sample_selection(scene)
     f = _state(scene).frame
     if f is not None:  # frame the selected pixel in the render preview
         try:
@@ -509,14 +509,14 @@ def _clamp_table_page(scene):
 def trilinear_changed(scene):
     if _suspend:
         return
-    _apply_trilinear(scene)
+    _apply_sample_selection(scene)
 
 
 def sample_selected(scene):
     """The selected sample changed: highlight it and redraw its trilinear cell."""
     if _suspend:
         return
-    _apply_trilinear(scene)
+    _apply_sample_selection(scene)
 
 
 def selected_trilinear(scene):
@@ -549,7 +549,7 @@ def highlighted_sample(scene):
     return ray, min(props.selected_sample, n) - 1
 
 
-def _apply_trilinear(scene):
+def _apply_sample_selection(scene):
     """Highlight the selected sample and draw its Trilinear Cell (or empty the cell: off,
     nothing selected)."""
     props = scene.raycast
