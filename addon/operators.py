@@ -55,6 +55,9 @@ class RAYCAST_OT_setup_scene(bpy.types.Operator):
         _show_colours_in_solid_mode(context)
         changed = colors.use_standard_view(context.scene)  # at set-up only, never on updates
         cube = scene_module.hide_default_cube(context.scene)
+        layer = context.view_layer
+        if cube is not None and layer is not None and layer.objects.active is cube:
+            layer.objects.active = objs["grid"]   # the Properties editor shows the grid
         t = live.timing(context.scene)
         note = (f"; hid the default {cube.name!r}, which sat where the grid box is (the eye in "
                 "the Outliner shows it again)") if cube is not None else ""

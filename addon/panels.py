@@ -34,7 +34,7 @@ def _width(context):
 
 def _chars(context):
     """About how many characters of label text fit across the panel."""
-    return max(20, int(_width(context) / 6.3) - 3)
+    return max(20, int(_width(context) / 7.0) - 3)   # wide letters (m, w) need the margin
 
 
 def _labels(layout, text, context, icon="NONE", inset=0):
@@ -317,6 +317,8 @@ class RAYCAST_PT_transfer_function_histogram(_Panel, bpy.types.Panel):
         col.label(text="Top: all densities, 0 to 1")
         col.label(text="Bottom: densities under 0.07 ignored")
         col.label(text="Orange lines: the table's densities")
+        col.label(text="Curve: the table's opacity (alpha, 0 to 1")
+        col.label(text="   up each half), in the table's colours")
         layout.operator("raycast.open_image", text="Open in Image Editor",
                         icon="IMAGE_DATA").image = "HISTOGRAM"
 
@@ -476,12 +478,15 @@ class RAYCAST_PT_ray_calculation_formulas(_Panel, bpy.types.Panel):
                 col.label(text=part)
 
 
-def _sample_button(layout, n, chosen):
+def _sample_button(layout, n, chosen, label=None):
     """A table row's n: a radio button selecting that sample (highlighted in the viewport,
-    broken down under Trilinear Interpolation); clicking the selected one clears it."""
-    op = layout.operator("raycast.select_sample", text=n, emboss=False,
-                         icon="RADIOBUT_ON" if chosen else "RADIOBUT_OFF")
+    broken down under Trilinear Interpolation; clicking the selected one clears it), then
+    ``label`` (default n) as text: the icon-only button never cuts the number short."""
+    row = layout.row(align=True)
+    op = row.operator("raycast.select_sample", text="", emboss=False,
+                      icon="RADIOBUT_ON" if chosen else "RADIOBUT_OFF")
     op.n = int(n)
+    row.label(text=n if label is None else label)
 
 
 class RAYCAST_PT_ray_calculation_table(_Panel, bpy.types.Panel):
@@ -556,9 +561,7 @@ class RAYCAST_PT_ray_calculation_table(_Panel, bpy.types.Panel):
         if header:
             split.label(text="n   d")
         else:
-            cell = split.split(factor=0.5)
-            _sample_button(cell, cells["n"], chosen)
-            cell.label(text=cells["d"])
+            _sample_button(split, cells["n"], chosen, f"{cells['n']:<4} {cells['d']}")
         sub = split.split(factor=0.5)
         if header:
             sub.label(text="c & o")
@@ -685,7 +688,8 @@ class RAYCAST_PT_tutorial(_Panel, bpy.types.Panel):
         p = scene.raycast
         i = p.tutorial_step
         step = tutorial.STEPS[i]
-        layout.label(text=f"Step {i + 1} of {len(tutorial.STEPS)}: {step.title}", icon="HELP")
+        _labels(layout, f"Step {i + 1} of {len(tutorial.STEPS)}: {step.title}", context,
+                icon="HELP")
         _labels(layout, step.text, context)
         if step.task:
             done = tutorial.is_done(scene, i)
@@ -701,6 +705,7 @@ class RAYCAST_PT_tutorial(_Panel, bpy.types.Panel):
         sub.enabled = i < len(tutorial.STEPS) - 1
         sub.operator("raycast.tutorial_next", icon="TRIA_RIGHT")
         if i:
+            layout.separator(factor=2.0)   # apart from Back and Next: it asks before it resets
             layout.operator("raycast.tutorial_goto", text="Start Again",
                             icon="LOOP_BACK").step = 0
 

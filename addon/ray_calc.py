@@ -23,7 +23,13 @@ def legend():
 def formula_lines(method, settings=None):
     """The formulas of a compositing method, one line each (C_0 = (0, 0, 0), O_0 = 0); with
     ``settings`` (``rc.Settings``), also what its accuracy options change."""
-    return ["C_0 = (0, 0, 0),  O_0 = 0"] + rc.formulas(method, settings).split("\n")
+    lines = []
+    for line in rc.formulas(method, settings).split("\n"):
+        if line.startswith(" ") and lines:   # a continuation: the panel wraps to its width
+            lines[-1] += line
+        else:
+            lines.append(line)
+    return ["C_0 = (0, 0, 0),  O_0 = 0"] + lines
 
 
 def page_count(n_rows, per_page):

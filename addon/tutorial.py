@@ -251,7 +251,9 @@ STEPS = (
          "Value Y (the thesis asks for d_n = Y, which samples rarely hit exactly; the Unity "
          "code rounded to two decimals), placed between that sample and the one before with "
          "Hit Refinement; before that, and for rays that never reach Y, f(0). A shell "
-         "thinner than the sample distance can still fall between two samples. T is true from "
+         "thinner than the sample distance can still fall between two samples. The colour "
+         "is the table's at Y times its alpha: with a faint table (alpha 0.3) First looks "
+         "faint too; Shading lights the surface by its slope. T is true from "
          "that sample on. First shows the surface where the density equals Y, like an "
          "iso-surface; the opacity cutoff plays no part in it.",
          "Set the method to First and change the Density Matching Value.", _first_with_new_y),
@@ -371,6 +373,11 @@ class RAYCAST_OT_tutorial_goto(bpy.types.Operator):
     bl_options = {"REGISTER"}
 
     step: IntProperty(name="Step", min=0, max=TUTORIAL_STEPS - 1, default=0)
+
+    def invoke(self, context, event):
+        if self.step == 0:   # Start Again: the ticks are lost, so ask first
+            return context.window_manager.invoke_confirm(self, event)
+        return self.execute(context)
 
     def execute(self, context):
         context.scene.raycast.tutorial_step = self.step

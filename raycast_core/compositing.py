@@ -480,7 +480,7 @@ LEGEND = (
     ("C", "composited colour, premultiplied by O (average, maximum, first: f.rgb x f.a), so "
           "the pixel is C + (1 - O) x background"),
     ("O", "composited opacity"),
-    ("T", "termination: when true, later samples no longer change C and O"),
+    ("T", "termination: once true, C and O no longer change"),
     ("X", "opacity cutoff value"),
     ("Y", "density matching value"),
     ("f", "the transfer function: density to colour and opacity"),

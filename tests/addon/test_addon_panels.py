@@ -366,3 +366,13 @@ def test_histogram_and_preview_icons_exist_after_set_up(ext, scene):
     prev = icons._collection()[pv.PREVIEW_ICON]
     assert tuple(prev.image_size) == tuple(pv.find_image("preview").size)
     assert obj(scene, "screen") is not None
+
+
+def test_formula_notes_are_one_line_each_for_the_panel_to_wrap(ext):
+    # the core's notes break their lines for a terminal; the panel wraps to its own width
+    ray_calc = _mod(ext, "ray_calc")
+    s = ext.rc.Settings(method="first", shading=True)
+    lines = ray_calc.formula_lines("first", s)
+    note = next(line for line in lines if line.startswith("shading:"))
+    assert "N the density gradient's direction at the hit" in note
+    assert not any(line.startswith(" ") for line in lines)

@@ -268,3 +268,11 @@ def test_set_up_leaves_a_moved_cube_alone(ext):
     bpy.context.view_layer.update()
     assert bpy.ops.raycast.setup_scene() == {"FINISHED"}
     assert not cube.hide_get() and not cube.hide_render
+
+
+def test_set_up_makes_the_grid_box_active_in_place_of_the_hidden_cube(ext):
+    bpy.ops.wm.read_homefile(use_empty=False, use_factory_startup=True)
+    layer = bpy.context.view_layer
+    layer.objects.active = bpy.context.scene.objects["Cube"]
+    assert bpy.ops.raycast.setup_scene() == {"FINISHED"}
+    assert layer.objects.active.get("raycast_role") == "grid"

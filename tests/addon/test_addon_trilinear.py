@@ -269,7 +269,13 @@ def test_clicking_a_table_rows_n_selects_that_sample_and_again_clears_it(ext, sc
     assert p.selected_sample == 6
     assert ext.live.selected_trilinear(scene)[1] == 6
     r = ui.draw(ext.package.panels.RAYCAST_PT_ray_calculation_table, width=300)
-    on = [a["text"] for name, a in r.calls if name == "operator" and a.get("icon") == "RADIOBUT_ON"]
-    assert on == ["6"]
+    radios = [a.get("icon") for name, a in r.calls if name == "operator"
+              and a["operator"] == "raycast.select_sample"]
+    chosen = [values["n"] for (op, values), icon in
+              zip([o for o in r.operators if o[0] == "raycast.select_sample"], radios)
+              if icon == "RADIOBUT_ON"]
+    assert chosen == [6]
+    assert all(a["text"] == "" for name, a in r.calls if name == "operator"
+               and a["operator"] == "raycast.select_sample")   # icon only: n is a label
     bpy.ops.raycast.select_sample(n=6)
     assert p.selected_sample == 0
