@@ -10,7 +10,8 @@ a clear error instead of garbage geometry. Attributes are written through
 import bpy
 import numpy as np
 
-__all__ = ["write_attribute", "read_attribute", "set_mesh_points", "set_mesh_lines", "set_mesh_grid",
+__all__ = ["write_attribute", "read_attribute", "set_mesh_points", "set_mesh_lines",
+           "set_mesh_grid",
            "set_mesh_box", "resize_curves", "curves_supported", "can_remove_curves",
            "set_active_color"]
 

@@ -237,13 +237,15 @@ STEPS = (
     Step("Average",
          "C_n, O_n = f(mean of d_1 ... d_n): the colour of the mean density of all samples "
          "so far (divided by n; the Unity code divided by n - 1). Each sample counts for the "
-         "length it stands for, which only changes a ray's shorter last piece. The colour is premultiplied: "
+         "length it stands for, which only changes a ray's shorter last piece. The colour is "
+         "premultiplied: "
          "C = f.rgb x f.a and O = f.a. Average looks like an X-ray picture.",
          "Set the Compositing Method to Average.", _method("average")),
     Step("Maximum",
          "C_n, O_n = f(max(d_1 ... d_n)): the colour of the highest density met so far, "
          "compared with every earlier sample (the Unity code compared only with the previous "
-         "one): maximum intensity projection. Premultiplied like Average. It shows the densest parts, such as "
+         "one): maximum intensity projection. Premultiplied like Average. It shows the "
+         "densest parts, such as "
          "bones or the engine's metal.",
          "Set the Compositing Method to Maximum.", _method("maximum")),
     Step("First",
@@ -264,7 +266,8 @@ STEPS = (
          "Change the Compositing Method.", _changed("method")),
     Step("Select a Ray and Read its Calculation",
          "Click a pixel of the render preview in an Image Editor (Render panel: Open "
-         "Preview in Image Editor), or type its row and column in the Render panel. Its ray is highlighted "
+         "Preview in Image Editor), or type its row and column in the Render panel. Its ray "
+         "is highlighted "
          "and the Ray Calculation panel shows the legend, the method's formulas and a table "
          "with a row per sample: n, the density d, the sample's c & o, and C and O after it. "
          "A Ray Termination row marks where T became true; after it C and O no longer "
