@@ -31,7 +31,7 @@ __all__ = ["update_scene", "setup_scene", "select_pixel", "selected_records", "f
            "dataset_changed", "selection_changed", "volume_toggled", "table_changed",
            "table_replaced", "use_volume_file", "apply_recommended_transfer_function",
            "trilinear_changed", "selected_trilinear", "sample_selected", "highlighted_sample",
-           "lattice_stride", "LATTICE_CELLS", "recast_after_undo",
+           "lattice_stride", "LATTICE_CELLS", "recast_after_undo", "render_key",
            "suspended", "is_suspended", "timing", "is_set_up", "register", "unregister"]
 
 _STATES = {}
@@ -311,6 +311,31 @@ def core_inputs(scene, width=None, height=None):
     cam = compute.camera_from_object(sc.find_object(scene, "camera"),
                                      width or props.screen_width, height or props.screen_height)
     return vol, tf, cam, settings
+
+
+def render_key(scene, width=None, height=None):
+    """A text that changes whenever something a rendered image depends on changes: the
+    settings, the table, the voxel grid and its placement, the virtual camera and the size
+    (default: Render Image's); None when the scene cannot be cast (never loads or casts)."""
+    props = scene.raycast
+    try:
+        settings = compute.settings_from_props(props)
+        rows = [(round(r.density, 6), tuple(round(c, 6) for c in r.color))
+                for r in props.transfer_function]
+    except ValueError:
+        return None
+    parts = [repr(settings), repr(rows), props.dataset, props.filepath,
+             tuple(props.file_dims), props.file_dtype, tuple(round(v, 6) for v in props.file_spacing),
+             (width or props.render_width, height or props.render_height)]
+    for role in ("grid", "camera"):
+        ob = sc.find_object(scene, role)
+        if ob is not None:
+            parts.append(tuple(round(v, 6) for row in ob.matrix_world for v in row))
+            if ob.type == "CAMERA":
+                d = ob.data
+                parts.append((d.type, round(d.lens, 6), round(d.sensor_width, 6),
+                              round(d.sensor_height, 6), d.sensor_fit, d.shift_x, d.shift_y))
+    return repr(parts)
 
 
 def apply_recommended_transfer_function(props, name):

@@ -15,6 +15,7 @@ import numpy as np
 
 from . import compute, icons, live, preview_image, ramp_sync, ray_calc, tutorial, volume_object
 from .raycast_core.trilinear import CORNER_OFFSETS
+from . import ui_operators
 from .ui_operators import PRESET_ITEMS
 
 __all__ = ["classes", "CATEGORY"]
@@ -400,6 +401,9 @@ class RAYCAST_PT_render(_Panel, bpy.types.Panel):
             row.operator("raycast.render_image", icon="RENDER_STILL")
             if p.last_render:
                 layout.label(text=p.last_render, icon="TIME")
+            if ui_operators.render_is_stale(context.scene):
+                _labels(layout, "The rendered image is older than the scene: Render Image "
+                        "again to see the changes.", context, icon="INFO")
         col = layout.column(align=True)
         col.operator("raycast.open_image", icon="IMAGE_DATA").image = "RENDER"
         col.operator("raycast.fly_to_camera", icon="VIEW_CAMERA")

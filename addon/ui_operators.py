@@ -529,16 +529,33 @@ class RAYCAST_OT_pick_pixel(bpy.types.Operator):
         return {"FINISHED"}
 
 
+#: The custom property of the rendered image holding the scene's render key.
+RENDER_KEY = "raycast_render_key"
+
+
+def render_is_stale(scene):
+    """True when a rendered image exists and the scene changed since it was rendered."""
+    img = preview_image.find_image("render")
+    if img is None or not img.get(RENDER_KEY):
+        return False
+    w, h = img.size
+    key = live.render_key(scene, w, h)
+    return key is not None and key != img[RENDER_KEY]
+
+
 def prepare_render(scene, width, height):
     """The core's inputs for an image of ``width`` x ``height`` through the virtual camera."""
     return live.core_inputs(scene, width, height)
 
 
-def finish_render(scene, pixels, save_png=None, filepath=None):
+def finish_render(scene, pixels, save_png=None, filepath=None, key=None):
     """Put a rendered image into the "Ray Casting Render" image (and a PNG). Returns
-    ``(image, png path or None)``."""
+    ``(image, png path or None)``. ``key``: the scene's :func:`.live.render_key` when the
+    render began (default: now), kept on the image so the Render panel can tell when the
+    scene has changed since."""
     props = scene.raycast
     img = preview_image.write_render(pixels)
+    img[RENDER_KEY] = key if key is not None else (live.render_key(scene) or "")
     props.render_count += 1
     path = None
     if props.render_save_png if save_png is None else save_png:
@@ -557,8 +574,9 @@ def render_to_image(scene, width=None, height=None, progress=None, cancel=None,
     props = scene.raycast
     w, h = width or props.render_width, height or props.render_height
     vol, tf, cam, settings = prepare_render(scene, w, h)
+    key = live.render_key(scene, w, h)
     pixels = rc.render(vol, tf, cam, settings, progress=progress, cancel=cancel)
-    return finish_render(scene, pixels, save_png)
+    return finish_render(scene, pixels, save_png, key=key)
 
 
 def render_summary(width, height, seconds, engine):
@@ -592,6 +610,7 @@ class RAYCAST_OT_render_image(_JobModal, bpy.types.Operator):
         try:
             inputs = prepare_render(scene, props.render_width, props.render_height)
             self._engine = rc.engine_used(inputs[0], inputs[3])
+            self._key = live.render_key(scene)
         except _ERRORS as exc:
             self.report({"ERROR"}, str(exc))
             return {"CANCELLED"}
@@ -621,7 +640,8 @@ class RAYCAST_OT_render_image(_JobModal, bpy.types.Operator):
     def _finish(self, context, pixels, seconds):
         props = context.scene.raycast
         try:
-            img, _ = finish_render(context.scene, pixels, save_png=False)
+            img, _ = finish_render(context.scene, pixels, save_png=False,
+                                   key=getattr(self, "_key", None))
         except _ERRORS as exc:
             self.report({"ERROR"}, str(exc))
             return {"CANCELLED"}

@@ -134,3 +134,25 @@ def test_screen_seen_through_the_virtual_camera_is_the_cores_image(ext, scene, t
     assert shown.shape == core.shape == (9, 12, 3)
     assert np.ptp(core) > 0.3  # a varied picture, mid-tones included
     assert np.abs(shown - core).max() <= 2 / 255
+
+
+def test_the_render_panel_says_when_the_image_is_older_than_the_scene(ext, scene):
+    import importlib
+    import ui_recorder as ui
+    ops = importlib.import_module(f"{ext.name}.ui_operators")
+    panels = importlib.import_module(f"{ext.name}.panels")
+    note = "The rendered image is older than the scene"
+    ops.render_to_image(scene, 16, 16)
+    assert not ops.render_is_stale(scene)
+    assert note not in ui.draw(panels.RAYCAST_PT_render, width=600).texts()
+    for change in (lambda p: setattr(p, "sample_distance", 0.2),
+                   lambda p: setattr(p.transfer_function[0], "density", 0.05),
+                   lambda p: setattr(p, "method", "maximum")):
+        change(scene.raycast)
+        assert ops.render_is_stale(scene)
+        assert note in ui.draw(panels.RAYCAST_PT_render, width=600).texts()
+        ops.render_to_image(scene, 16, 16)
+        assert not ops.render_is_stale(scene)
+    obj(scene, "camera").location.x += 0.1
+    bpy.context.view_layer.update()
+    assert ops.render_is_stale(scene)
