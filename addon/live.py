@@ -31,6 +31,7 @@ __all__ = ["update_scene", "setup_scene", "select_pixel", "selected_records", "f
            "dataset_changed", "selection_changed", "volume_toggled", "table_changed",
            "table_replaced", "use_volume_file", "apply_recommended_transfer_function",
            "trilinear_changed", "selected_trilinear", "sample_selected", "highlighted_sample",
+           "sub_ray_changed",
            "lattice_stride", "LATTICE_CELLS", "recast_after_undo", "render_key",
            "suspended", "is_suspended", "timing", "is_set_up", "register", "unregister"]
 
@@ -534,6 +535,18 @@ def _clamp_table_page(scene):
 def trilinear_changed(scene):
     if _suspend:
         return
+    _apply_sample_selection(scene)
+
+
+def sub_ray_changed(scene):
+    """Keep the sub-ray within the selected pixel's drawn rays, then redraw its sample."""
+    if _suspend:
+        return
+    props = scene.raycast
+    count = len(cached_selected_records(scene))
+    if count and props.selected_sub_ray > count - 1:
+        with suspended():
+            props.selected_sub_ray = count - 1
     _apply_sample_selection(scene)
 
 

@@ -21,12 +21,14 @@ __all__ = ["ensure_rays_group", "ensure_samples_group", "ensure_lines_group",
            "NODES_VERSION", "set_color_ramp", "COLOR_ATTRIBUTE"]
 
 #: Bumped when a group's layout changes: groups of an older version are rebuilt in place.
-NODES_VERSION = 2
+NODES_VERSION = 3
 COLOR_ATTRIBUTE = "raycast_color"
 _DIM_COLOR = (0.25, 0.25, 0.25, 0.1)
 _DIM_FACTOR = 0.8
 #: The selected sample's sphere is this much larger than its ray's others.
 SELECTED_SAMPLE_SCALE = 1.8
+#: ... and at least this radius (scene units).
+SELECTED_SAMPLE_MIN = 0.012
 
 
 def find_by_role(collection, role):
@@ -263,6 +265,8 @@ def ensure_samples_group():
     scale = t.math("MULTIPLY", t.attribute("raycast_radius"),
                    t.math("MULTIPLY", t.math("MULTIPLY_ADD", selected, 0.5, 1.0),
                           t.math("MULTIPLY_ADD", chosen, SELECTED_SAMPLE_SCALE - 1.0, 1.0)))
+    # never smaller than SELECTED_SAMPLE_MIN: at small sample distances it must still show
+    scale = t.math("MAXIMUM", scale, t.math("MULTIPLY", chosen, SELECTED_SAMPLE_MIN))
     inst = t.node("GeometryNodeInstanceOnPoints", {"Points": colored, "Instance": sphere,
                                                    "Scale": scale})
     # the input points carry the active colour name through Realize Instances

@@ -200,7 +200,9 @@ class RAYCAST_PT_ray_casting(_Panel, bpy.types.Panel):
         row = layout.row()
         row.active = p.method in ("accumulate", "first")
         row.prop(p, "early_ray_termination")
-        layout.prop(p, "opacity_correction")
+        row = layout.row()
+        row.active = p.method == "accumulate"      # the others use the table's alpha as it is
+        row.prop(p, "opacity_correction")
         row = layout.row()
         row.active = p.opacity_correction and p.method == "accumulate"
         row.prop(p, "reference_distance")
@@ -223,7 +225,9 @@ class RAYCAST_PT_ray_casting(_Panel, bpy.types.Panel):
         elif p.method == "first":
             box.label(text="Hit Refinement:")
             box.prop(p, "hit_refinement", text="")
-        box.prop(p, "jitter")
+        row = box.row()
+        row.active = not (p.method == "accumulate" and p.preintegrated)   # no wood grain there
+        row.prop(p, "jitter")
         layout.label(text="Pixel Screen:")
         row = layout.row(align=True)
         row.prop(p, "screen_width", text="X")
@@ -318,8 +322,8 @@ class RAYCAST_PT_transfer_function_histogram(_Panel, bpy.types.Panel):
         col.label(text="Top: all densities, 0 to 1")
         col.label(text="Bottom: densities under 0.07 ignored")
         col.label(text="Orange lines: the table's densities")
-        col.label(text="Curve: the table's opacity (alpha, 0 to 1")
-        col.label(text="   up each half), in the table's colours")
+        col.label(text="Curve: the table's opacity, in its colours")
+        col.label(text="   (alpha 0 at each half's bottom, 1 at its top)")
         layout.operator("raycast.open_image", text="Open in Image Editor",
                         icon="IMAGE_DATA").image = "HISTOGRAM"
 
@@ -439,7 +443,7 @@ class RAYCAST_PT_ray_calculation(_Panel, bpy.types.Panel):
         if len(records) > 1:
             row = layout.row(align=True)
             row.prop(p, "selected_sub_ray")
-            row.label(text=f"of {len(records)} sub-rays")
+            row.label(text=f"0 to {len(records) - 1} ({len(records)} sub-rays)")
         _labels(layout, ray_calc.summary(rec), context)
 
 
@@ -561,11 +565,11 @@ class RAYCAST_PT_ray_calculation_table(_Panel, bpy.types.Panel):
             split.label(text="O" if header else cells["O"])
             return
         # narrow: two lines per sample; n and d | c & o: swatch, o | C, O: swatch, O
-        split = col.split(factor=0.34)
+        split = col.split(factor=0.42)
         if header:
-            split.label(text="n   d")
+            split.label(text="      n   d")
         else:
-            _sample_button(split, cells["n"], chosen, f"{cells['n']:<4} {cells['d']}")
+            _sample_button(split, cells["n"], chosen, f"{cells['n']}  {cells['d']}")
         sub = split.split(factor=0.5)
         if header:
             sub.label(text="c & o")

@@ -88,6 +88,10 @@ def _trilinear_changed(self, context):
     live.trilinear_changed(self.id_data)
 
 
+def _sub_ray_changed(self, context):
+    live.sub_ray_changed(self.id_data)
+
+
 def _sample_selected(self, context):
     live.sample_selected(self.id_data)
 
@@ -303,7 +307,8 @@ class RayCastingSettings(bpy.types.PropertyGroup):
         name="Last Error", description="Why the last update failed (empty when it worked)")
     selected_sub_ray: IntProperty(
         name="Sub-Ray", description="Which of the selected pixel's supersampling rays the "
-        "ray calculation shows", min=0, max=15, default=0, update=_trilinear_changed)
+        "ray calculation shows (0 is the first)", min=0, max=15, default=0,
+        update=_sub_ray_changed)
     show_trilinear: BoolProperty(
         name="Show Trilinear Cell", description="Draw in the viewport how the chosen sample "
         "of the selected ray gets its density: the 8 voxels around it and the 7 linear "

@@ -153,7 +153,10 @@ STEPS = (
          "camera, takes samples inside the grid, turns each sample's density into a colour "
          "with the transfer function, and composites those colours into the pixel's colour. "
          "This tutorial shows each of these steps. Move with Next and Back; a step with a "
-         "task ticks it off when you have done it.",
+         "task ticks it off when you have done it. It follows the ray casting level of "
+         "Virtual Ray Tracer, a Unity program described in L. van der Wal's 2023 thesis; "
+         "where that thesis's formulas or its Unity code got something wrong, the text "
+         "says what this add-on does instead.",
          "Press Set Up Ray Casting Scene (Voxel Grid panel).", _set_up),
     Step("Rendering Images",
          "The scene has a virtual camera, a pixel screen in front of it and one ray per "
@@ -379,7 +382,13 @@ class RAYCAST_OT_tutorial_goto(bpy.types.Operator):
 
     def invoke(self, context, event):
         if self.step == 0:   # Start Again: the ticks are lost, so ask first
-            return context.window_manager.invoke_confirm(self, event)
+            wm = context.window_manager
+            try:   # Blender 4.1+ takes a title and a message
+                return wm.invoke_confirm(self, event, title="Start the Tutorial Again?",
+                                         message="Back to step 1; every ticked task is "
+                                                 "cleared.", confirm_text="Start Again")
+            except TypeError:
+                return wm.invoke_confirm(self, event)
         return self.execute(context)
 
     def execute(self, context):

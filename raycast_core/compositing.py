@@ -507,9 +507,10 @@ OPTION_FORMULAS = {
                       " density varying linearly along the segment, from a pre-integrated table"),
     "exact_maximum": ("exact maximum: max over the chord up to the end of segment n of the\n"
                       " trilinear density (a cubic in each cell), not only over the samples"),
-    "hit_linear": ("hit: where the line between d_(n-1) and d_n reaches Y (hit_refinement linear)"),
+    "hit_linear": ("hit: where the line between d_(n-1) and d_n reaches Y (hit refinement:\n"
+                   " linear)"),
     "hit_bisect": ("hit: bisection of the trilinear density between samples n-1 and n\n"
-                   " (hit_refinement bisect)"),
+                   " (hit refinement: bisect)"),
     "jitter": ("jitter: each ray's samples sit at one random fraction of their segments\n"
                " (a hash of the ray and jitter_seed) instead of the midpoints"),
     "shading": ("shading: C = f(Y).rgb f(Y).a (k_a + (1 - k_a) |N . L|) from the hit on: N the\n"

@@ -376,3 +376,15 @@ def test_formula_notes_are_one_line_each_for_the_panel_to_wrap(ext):
     note = next(line for line in lines if line.startswith("shading:"))
     assert "N the density gradient's direction at the hit" in note
     assert not any(line.startswith(" ") for line in lines)
+
+
+def test_options_that_do_nothing_for_the_method_are_greyed(ext, scene):
+    p = scene.raycast
+    panel = _mod(ext, "panels").RAYCAST_PT_ray_casting
+    p.method = "first"
+    assert ui.draw(panel).layout_flag("opacity_correction") is False
+    p.method = "accumulate"
+    assert ui.draw(panel).layout_flag("opacity_correction") is True
+    assert ui.draw(panel).layout_flag("jitter") is True
+    p.preintegrated = True                  # pre-integration has no wood grain to hide
+    assert ui.draw(panel).layout_flag("jitter") is False

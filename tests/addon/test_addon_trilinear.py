@@ -279,3 +279,30 @@ def test_clicking_a_table_rows_n_selects_that_sample_and_again_clears_it(ext, sc
                and a["operator"] == "raycast.select_sample")   # icon only: n is a label
     bpy.ops.raycast.select_sample(n=6)
     assert p.selected_sample == 0
+
+
+def test_the_selected_sample_stays_visible_at_small_sample_distances(ext, scene):
+    p = scene.raycast
+    p.sample_distance = 0.01                       # spheres of 0.003: 1.8x would be 0.008
+    frame, rec = _select_long_ray(ext, scene, n=20)
+    hit = next(i for i, r in enumerate(frame.records) if r is rec)
+    geom = evaluated(obj(scene, "samples"))
+    pos = attr(geom.mesh, "position").reshape(-1, 42, 3)
+    ray = attr(geom.mesh, "raycast_ray").reshape(-1, 42)[:, 0]
+    index = attr(geom.mesh, "raycast_index").reshape(-1, 42)[:, 0]
+    chosen = (ray == hit) & (index == 19)
+    size = np.linalg.norm(pos[chosen][0] - pos[chosen][0].mean(axis=0), axis=1).max()
+    assert size == pytest.approx(ext.nodes.SELECTED_SAMPLE_MIN, rel=1e-4)
+
+
+def test_a_sub_ray_past_the_pixels_rays_is_brought_back_to_its_last(ext, scene):
+    p = scene.raycast
+    p.supersampling = 2
+    p.draw_sub_rays = True
+    frame = ext.live.frame(scene)
+    bpy.ops.raycast.select_pixel(row=4, col=4)
+    assert len(ext.live.selected_records(scene)) == 4
+    p.selected_sub_ray = 9
+    assert p.selected_sub_ray == 3
+    r = ui.draw(ext.package.panels.RAYCAST_PT_ray_calculation, width=400)
+    assert "0 to 3 (4 sub-rays)" in r.texts()
