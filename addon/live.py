@@ -326,7 +326,8 @@ def render_key(scene, width=None, height=None):
     except ValueError:
         return None
     parts = [repr(settings), repr(rows), props.dataset, props.filepath,
-             tuple(props.file_dims), props.file_dtype, tuple(round(v, 6) for v in props.file_spacing),
+             tuple(props.file_dims), props.file_dtype,
+             tuple(round(v, 6) for v in props.file_spacing),
              (width or props.render_width, height or props.render_height)]
     for role in ("grid", "camera"):
         ob = sc.find_object(scene, role)
