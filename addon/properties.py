@@ -18,7 +18,7 @@ __all__ = ["TransferFunctionRow", "SavedTableRow", "SavedTable", "RayCastingSett
            "DATASETS", "DTYPES", "TUTORIAL_STEPS", "RayCasterPreferences", "local_volumes"]
 
 #: Steps of the tutorial (``tutorial_step`` runs from 0 to TUTORIAL_STEPS - 1).
-TUTORIAL_STEPS = 17
+TUTORIAL_STEPS = 18
 #: Options of the path properties a .blend keeps: from Blender 4.5 a path property takes '//'
 #: (the .blend's folder) only when it says so (else a warning at each such path).
 PATH_OPTIONS = {"ANIMATABLE"} | ({"PATH_SUPPORTS_BLEND_RELATIVE"}

@@ -1,6 +1,6 @@
 """The tutorial: 16 steps through the thesis's ray casting level (its sections 2.3 and 3),
-written for this add-on, and one on the accuracy options the thesis did not have, with Back
-and Next.
+written for this add-on, one on the trilinear interpolation of a sample (the thesis's future
+work) and one on the accuracy options the thesis did not have, with Back and Next.
 
 Each :class:`Step` has a title, its text, and optionally a task with a completion
 rule: a plain function ``rule(scene, base) -> bool`` of the scene's state and of
@@ -126,6 +126,12 @@ def _colour_changed(scene, base):
 
 def _accuracy_option_changed(scene, base):
     return base is not None and snapshot(scene)["accuracy"] != base.get("accuracy")
+
+
+def _cell_shown(scene, base):
+    p = scene.raycast
+    return (p.show_trilinear and p.selected_sample > 0
+            and _live().selected_trilinear(scene) is not None)
 
 
 def _ray_selected(scene, base):
@@ -276,6 +282,16 @@ STEPS = (
          "A Ray Termination row marks where T became true; after it C and O no longer "
          "change. Long rays are split into pages; the table can be copied or saved as CSV.",
          "Select a pixel whose ray hits the voxel grid.", _ray_selected),
+    Step("Trilinear Interpolation of a Sample",
+         "Each row's n in the Table is a radio button: click one to select that sample (its "
+         "sphere grows on the ray). Trilinear Interpolation (Ray Calculation panel) then "
+         "shows where it lies between the 8 voxel centres around it (fx, fy, fz), their "
+         "densities and weights, and the 7 linear interpolations: 4 along x, 2 along y, 1 "
+         "along z, ending in the table's d. Its checkbox draws the cell in the viewport: the "
+         "8 voxels in their colours and the interpolations as yellow lines; Zoom to Cell "
+         "goes there (with a small sample distance, such as 0.02, the sample's sphere does "
+         "not hide it). Voxel Lattice (Voxel Grid panel) draws all the voxels' cells.",
+         "Select a sample in the Table and tick Trilinear Interpolation.", _cell_shown),
     Step("Accuracy Options",
          "Sampling at points has errors the thesis did not treat; the Accuracy box (Ray "
          "Casting panel) holds one remedy per method. Pre-Integrated (accumulate) takes "

@@ -92,7 +92,7 @@ def test_panels_draw_before_set_up(ext, empty_scene):
     assert "Set up the scene" in recs["RAYCAST_PT_render"].texts()
     assert "Select a pixel" in recs["RAYCAST_PT_ray_calculation"].texts()
     assert "raycast.tf_show_ramp" in recs["RAYCAST_PT_transfer_function_ramp"].operator_ids()
-    assert "Step 1 of 17: Introduction" in recs["RAYCAST_PT_tutorial"].texts()
+    assert "Step 1 of 18: Introduction" in recs["RAYCAST_PT_tutorial"].texts()
 
 
 def _props_of(rec):
@@ -348,13 +348,13 @@ def test_transfer_function_list_rows(ext, scene):
 def test_tutorial_panel_draws_every_step(ext, scene):
     p = scene.raycast
     seen = []
-    for i in range(17):
+    for i in range(18):
         p.tutorial_step = i
         rec = ui.draw(_mod(ext, "panels").RAYCAST_PT_tutorial, width=280)
         seen.append(rec.labels[0])
         long = [t for t in rec.labels[1:] if len(t) > 45]
         assert not long, f"text is wrapped to the panel: {long}"
-    assert seen[0] == "Step 1 of 17: Introduction" and seen[-1] == "Step 17 of 17: Free Play"
+    assert seen[0] == "Step 1 of 18: Introduction" and seen[-1] == "Step 18 of 18: Free Play"
 
 
 def test_histogram_and_preview_icons_exist_after_set_up(ext, scene):

@@ -1,4 +1,5 @@
-"""The tutorial: the thesis's 16 steps in order and one on the accuracy options, Back and
+"""The tutorial: the thesis's 16 steps in order, one on the trilinear interpolation and one
+on the accuracy options, Back and
 Next, and each task's completion rule
 (a plain function of the scene's state and of the settings when the step began)."""
 
@@ -16,7 +17,7 @@ TITLES = ["Introduction", "Rendering Images", "Voxel Grids", "Select a Voxel Gri
           "Getting a Sample", "Sample Distance", "Colour Lookup Table 1",
           "Colour Lookup Table 2", "Compositing Methods", "Accumulate", "Average", "Maximum",
           "First", "Change the Method", "Select a Ray and Read its Calculation",
-          "Accuracy Options", "Free Play"]
+          "Trilinear Interpolation of a Sample", "Accuracy Options", "Free Play"]
 
 
 @pytest.fixture
@@ -48,13 +49,13 @@ def test_the_thesis_steps_in_order_then_accuracy_options(tut):
 def test_next_and_back(ext, tut, scene):
     p = scene.raycast
     assert p.tutorial_step == 0
-    for i in range(1, 17):
+    for i in range(1, 18):
         assert bpy.ops.raycast.tutorial_next() == {"FINISHED"}
         assert p.tutorial_step == i
     assert bpy.ops.raycast.tutorial_next() == {"CANCELLED"}  # the last step
-    assert p.tutorial_step == 16
+    assert p.tutorial_step == 17
     assert bpy.ops.raycast.tutorial_back() == {"FINISHED"}
-    assert p.tutorial_step == 15
+    assert p.tutorial_step == 16
     goto(scene, 0)
     assert bpy.ops.raycast.tutorial_back() == {"CANCELLED"}
     bpy.ops.raycast.tutorial_goto(step=7)
@@ -117,12 +118,17 @@ def _tasks(ext):
         w = s.raycast.screen_width
         bpy.ops.raycast.select_pixel(row=i // w, col=i % w)
 
+    def cell(s):
+        select(s)
+        bpy.ops.raycast.select_sample(n=2)
+        s.raycast.show_trilinear = True
+
     def accuracy(s):
         s.raycast.preintegrated = True
 
     return {1: render, 3: dataset, 4: animate, 5: distance, 6: colour, 7: add_row,
             8: show_opacity, 9: ert, 10: average, 11: maximum, 12: first, 13: method,
-            14: select, 15: accuracy}
+            14: select, 15: cell, 16: accuracy}
 
 
 def test_each_task_completes_when_the_user_does_it(ext, tut, scene):
@@ -160,7 +166,7 @@ def test_done_is_remembered_and_comparisons_use_the_step_start(ext, tut, scene):
     assert bpy.ops.raycast.tutorial_next() == {"FINISHED"}
     assert p.tutorial_done & (1 << 13)
     # steps without a task count as done; Start Again clears the ticks
-    assert tut.is_done(scene, 2) and tut.is_done(scene, 16)
+    assert tut.is_done(scene, 2) and tut.is_done(scene, 17)
     bpy.ops.raycast.tutorial_goto(step=0)
     assert p.tutorial_done == 0 and p.tutorial_step == 0
 
