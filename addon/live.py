@@ -225,7 +225,7 @@ def _write_lattice(scene, vol, state):
 
 def lattice_stride(vol):
     """Voxels per drawn lattice cell for a volume (1: every voxel boundary is drawn)."""
-    return max(1, -(-max(vol.shape) // LATTICE_CELLS))
+    return vol.lattice_stride(LATTICE_CELLS)
 
 
 _ANCHOR_GREY = (0.5, 0.5, 0.5, 1.0)

@@ -139,6 +139,16 @@ class Volume:
         """ndarray, shape (4, 4): inverse of :meth:`world_to_index`."""
         return np.linalg.inv(self.world_to_index())
 
+    def lattice_stride(self, max_cells=32):
+        """Voxels per cell of :meth:`voxel_lattice`: ``ceil(max(shape) / max_cells)``.
+
+        >>> Volume(np.zeros((100, 10, 64), np.uint8)).lattice_stride(32)
+        4
+        """
+        if int(max_cells) < 1:
+            raise ValueError(f"max_cells must be at least 1; got {max_cells!r}")
+        return max(1, -(-max(self.shape) // int(max_cells)))
+
     def voxel_lattice(self, faces_only=False, max_cells=32):
         """The voxels' cell boundaries as line segments in world space, for drawing the grid.
 
@@ -164,10 +174,8 @@ class Volume:
         >>> len(segments), stride      # 2 x 2 lines along x, 3 x 2 along y, 3 x 2 along z
         (16, 1)
         """
-        if int(max_cells) < 1:
-            raise ValueError(f"max_cells must be at least 1; got {max_cells!r}")
         shape = self.shape
-        stride = max(1, -(-max(shape) // int(max_cells)))
+        stride = self.lattice_stride(max_cells)
         planes = [np.unique(np.r_[np.arange(0, n, stride), n]).astype(np.float64)
                   for n in shape]
         parts = []
